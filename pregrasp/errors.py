@@ -1,0 +1,29 @@
+"""Named exceptions for bad input.
+
+Every error a user can cause with an argument or a file is a subclass of `PregraspInputError`.
+The command line prints its message on one line and exits with code 2, without a traceback.
+"""
+
+
+class PregraspInputError(ValueError):
+    """Bad input from the user: a file, a name, a number or a pose. The message names it and the fix."""
+
+
+class UnknownObjectError(PregraspInputError):
+    """An object name that is not in the library."""
+
+
+class MeshError(PregraspInputError):
+    """A mesh file that is missing, empty, corrupt, non-finite or of implausible size."""
+
+
+class PoseError(PregraspInputError):
+    """An object pose off the table or inside the robot."""
+
+
+class RobotDescriptionError(PregraspInputError):
+    """A robot description that names a missing file, body, site or joint."""
+
+
+class OutputPathError(PregraspInputError):
+    """An output path that cannot be written (missing folder, existing file without --force)."""
