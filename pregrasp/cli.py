@@ -10,8 +10,12 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from collections.abc import Sequence
+
+# Offscreen rendering on the CPU: MuJoCo picks its GL back-end when it is first imported.
+os.environ.setdefault("MUJOCO_GL", "egl")
 
 from pregrasp import __version__
 from pregrasp.commands import COMMAND_MODULES, CommandResult

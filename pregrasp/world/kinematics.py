@@ -1,0 +1,339 @@
+"""Kinematic queries the planner calls in tight loops: FK, arm IK, collisions, fingertip distances.
+
+Everything is built once: `ArmIK` compiles a small palm-chain model per arm (arm + wrist joints,
+no fingers) and keeps one mink configuration; `SceneQuery` keeps one `MjData` of the scene.
+No call recompiles a model or reloads a mesh.
+
+Palm frame (the frame IK places): the hand model's palm body. For the Shadow Hand its z axis
+points from the wrist toward the fingers, the palm faces -y (fingers flex toward -y) and the
+thumb is on +x for a right hand, on -x for the (mirrored) left hand.
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Collection
+from dataclasses import dataclass
+
+import mink
+import mujoco
+import numpy as np
+
+from pregrasp.world.robot import Robot, compose_robot
+from pregrasp.world.scene import Scene, TablePose
+
+
+# --------------------------------------------------------------------------------------------
+# Rotations
+
+
+def quat_to_mat(quat: np.ndarray) -> np.ndarray:
+    mat = np.empty(9)
+    mujoco.mju_quat2Mat(mat, np.asarray(quat, dtype=float))
+    return mat.reshape(3, 3)
+
+
+def mat_to_quat(mat: np.ndarray) -> np.ndarray:
+    quat = np.empty(4)
+    mujoco.mju_mat2Quat(quat, np.asarray(mat, dtype=float).ravel())
+    return quat
+
+
+def rotation_angle(a: np.ndarray, b: np.ndarray) -> float:
+    """Angle (rad) of the rotation between two rotation matrices: arccos((tr(AᵀB) − 1) / 2)."""
+    cos = (np.trace(a.T @ b) - 1.0) / 2.0
+    return float(np.arccos(np.clip(cos, -1.0, 1.0)))
+
+
+@dataclass(frozen=True)
+class Pose:
+    """A rigid pose: position (m) and rotation matrix, world frame unless stated otherwise."""
+
+    pos: np.ndarray
+    rot: np.ndarray
+
+    @staticmethod
+    def from_quat(pos: np.ndarray, quat: np.ndarray) -> Pose:
+        return Pose(np.asarray(pos, dtype=float), quat_to_mat(quat))
+
+    @property
+    def quat(self) -> np.ndarray:
+        return mat_to_quat(self.rot)
+
+    def compose(self, other: Pose) -> Pose:
+        """self ∘ other: `other` expressed in this pose's frame, mapped to this pose's parent."""
+        return Pose(self.pos + self.rot @ other.pos, self.rot @ other.rot)
+
+    def inverse(self) -> Pose:
+        return Pose(-self.rot.T @ self.pos, self.rot.T)
+
+
+# --------------------------------------------------------------------------------------------
+# Arm IK (mink)
+
+
+@dataclass(frozen=True)
+class IKResult:
+    """Outcome of an IK solve. Failure is a value: `success` False with the residual errors."""
+
+    success: bool
+    q: np.ndarray  # joint values in `ArmIK.joint_names` order (arm then wrist)
+    position_error: float  # m
+    rotation_error: float  # rad
+    iterations: int
+
+
+class ArmIK:
+    """Palm-pose IK for one arm with mink: a frame task on the palm, a weak posture task toward
+    the seed (redundancy resolution), joint limits as QP inequalities, solved with daqp.
+
+    Each iteration solves min ‖J Δq − e‖²_W + λ‖Δq‖² s.t. limits (mink's differential IK)
+    and applies Δq; it stops when the palm is within `position_tolerance` and
+    `rotation_tolerance` of the target.
+    """
+
+    def __init__(self, robot: Robot, side: str):
+        self.robot = robot
+        self.side = side
+        spec = compose_robot(robot.description, sides=[side], kinematic_only=True)
+        self.model = spec.compile()
+        self.joint_names = robot.ik_joints(side)
+        m = self.model
+        self._qpos_index = np.array([m.jnt_qposadr[m.joint(n).id] for n in self.joint_names])
+        if len(self._qpos_index) != m.nq:
+            raise AssertionError("the palm-chain model must contain exactly the IK joints")
+        self.limits = np.array([m.joint(n).range for n in self.joint_names])
+        self.palm_body = robot.palm_body(side)
+        self.configuration = mink.Configuration(m)
+        self.frame_task = mink.FrameTask(self.palm_body, "body", position_cost=1.0, orientation_cost=0.3, lm_damping=1e-3)
+        self.posture_task = mink.PostureTask(m, cost=1e-3)
+        self.mink_limits = [mink.ConfigurationLimit(m)]
+        home = robot.home(side)
+        self.home = np.array([home[n] for n in self.joint_names])
+
+    def fk(self, q: np.ndarray) -> Pose:
+        """Palm pose for IK joint values `q` (the small model; equals the scene's FK)."""
+        self.configuration.update(self._to_qpos(q))
+        data = self.configuration.data
+        body = self.model.body(self.palm_body).id
+        return Pose(data.xpos[body].copy(), data.xmat[body].reshape(3, 3).copy())
+
+    def _to_qpos(self, q: np.ndarray) -> np.ndarray:
+        qpos = np.zeros(self.model.nq)
+        qpos[self._qpos_index] = q
+        return qpos
+
+    def solve(
+        self,
+        target: Pose,
+        seed: np.ndarray | None = None,
+        max_iterations: int = 60,
+        position_tolerance: float = 5e-4,
+        rotation_tolerance: float = 5e-3,
+        restarts: int = 0,
+        rng: np.random.Generator | None = None,
+    ) -> IKResult:
+        """Joint values that put the palm at `target`, from `seed` (default: home), with up to
+        `restarts` extra attempts from seeded random configurations if the first fails."""
+        seeds = [np.asarray(seed if seed is not None else self.home, dtype=float)]
+        if restarts:
+            rng = rng if rng is not None else np.random.default_rng(0)
+            lo, hi = self.limits[:, 0], self.limits[:, 1]
+            seeds += [lo + (hi - lo) * rng.uniform(0.15, 0.85, size=len(lo)) for _ in range(restarts)]
+        best: IKResult | None = None
+        for start in seeds:
+            result = self._solve_from(target, start, max_iterations, position_tolerance, rotation_tolerance)
+            if result.success:
+                return result
+            if best is None or result.position_error < best.position_error:
+                best = result
+        assert best is not None
+        return best
+
+    def _solve_from(self, target: Pose, seed: np.ndarray, max_iterations: int, pos_tol: float, rot_tol: float) -> IKResult:
+        q = np.clip(seed, self.limits[:, 0], self.limits[:, 1])
+        configuration = self.configuration
+        configuration.update(self._to_qpos(q))
+        self.frame_task.set_target(mink.SE3.from_rotation_and_translation(mink.SO3.from_matrix(target.rot), target.pos))
+        self.posture_task.set_target(configuration.q.copy())
+        tasks = [self.frame_task, self.posture_task]
+        body = self.model.body(self.palm_body).id
+        data = configuration.data
+        pos_err = rot_err = np.inf
+        for iteration in range(1, max_iterations + 1):
+            pos_err = float(np.linalg.norm(data.xpos[body] - target.pos))
+            rot_err = rotation_angle(data.xmat[body].reshape(3, 3), target.rot)
+            if pos_err <= pos_tol and rot_err <= rot_tol:
+                return IKResult(True, configuration.q[self._qpos_index].copy(), pos_err, rot_err, iteration - 1)
+            try:
+                velocity = mink.solve_ik(configuration, tasks, 1.0, "daqp", damping=1e-4, limits=self.mink_limits)
+            except mink.NoSolutionFound:
+                break
+            configuration.integrate_inplace(velocity, 1.0)
+        pos_err = float(np.linalg.norm(data.xpos[body] - target.pos))
+        rot_err = rotation_angle(data.xmat[body].reshape(3, 3), target.rot)
+        ok = pos_err <= pos_tol and rot_err <= rot_tol
+        return IKResult(ok, configuration.q[self._qpos_index].copy(), pos_err, rot_err, max_iterations)
+
+
+@functools.lru_cache(maxsize=8)
+def arm_ik(robot: Robot, side: str) -> ArmIK:
+    """The (cached) IK solver of one arm. Not thread-safe: one per thread or process."""
+    return ArmIK(robot, side)
+
+
+# --------------------------------------------------------------------------------------------
+# Scene queries: FK, collisions, fingertip distances
+
+
+@dataclass(frozen=True)
+class Contact:
+    """A penetrating contact found by a collision query."""
+
+    kind: str  # "robot-table", "robot-object", "robot-robot", "robot-environment"
+    geom1: str
+    geom2: str
+    depth: float  # penetration, m (> 0)
+
+
+@dataclass(frozen=True)
+class FingertipDistance:
+    """Signed distance (m, negative when penetrating) from a finger's distal pad to the object,
+    with the nearest points on the finger and on the object (world frame)."""
+
+    finger: str
+    distance: float
+    finger_point: np.ndarray
+    object_point: np.ndarray
+
+
+class SceneQuery:
+    """Kinematic queries on one scene, with its own `MjData` (one per thread or process)."""
+
+    def __init__(self, scene: Scene):
+        self.scene = scene
+        self.model = scene.model
+        self.data = scene.new_data()
+        m = self.model
+        robot = scene.robot
+        self._palm = {side: m.body(robot.palm_body(side)).id for side in robot.sides}
+        self._shoulder = {side: m.body(robot.shoulder_body(side)).id for side in robot.sides}
+        self._tips = {side: {f: m.site(s).id for f, s in robot.fingertip_sites(side).items()} for side in robot.sides}
+        self._distal = {side: {f: m.geom(g).id for f, g in robot.distal_geoms(side).items()} for side in robot.sides}
+        self._ik_qpos = {
+            side: np.array([m.jnt_qposadr[m.joint(n).id] for n in robot.ik_joints(side)]) for side in robot.sides
+        }
+        self._table_geoms = frozenset(g for g in range(m.ngeom) if m.body(m.geom_bodyid[g]).name == "table")
+        self._body_geoms = frozenset(g for g in range(m.ngeom) if m.geom(g).name in ("torso", "head"))
+        self._object_geoms = tuple(sorted(scene.object_geoms))
+        self._fromto = np.zeros(6)
+
+    # -- state
+    def set_configuration(self, q: np.ndarray, object_qpos: np.ndarray | TablePose | None = None) -> None:
+        """Set all robot joints (`scene.joint_names` order) and optionally the object's pose; run FK."""
+        self.data.qpos[self.scene.qpos_index] = q
+        if object_qpos is not None:
+            self.set_object(object_qpos, forward=False)
+        mujoco.mj_kinematics(self.model, self.data)
+
+    def set_arm(self, side: str, q_ik: np.ndarray) -> None:
+        """Set one arm's IK joints (arm + wrist, `ArmIK.joint_names` order); run FK."""
+        self.data.qpos[self._ik_qpos[side]] = q_ik
+        mujoco.mj_kinematics(self.model, self.data)
+
+    def set_object(self, pose: np.ndarray | TablePose, forward: bool = True) -> None:
+        if self.scene.object_qpos is None:
+            raise ValueError("this scene has no object")
+        qpos = self.scene.object_pose_qpos(pose) if isinstance(pose, TablePose) else np.asarray(pose, dtype=float)
+        self.data.qpos[self.scene.object_qpos] = qpos
+        if forward:
+            mujoco.mj_kinematics(self.model, self.data)
+
+    def configuration(self) -> np.ndarray:
+        return self.data.qpos[self.scene.qpos_index].copy()
+
+    # -- forward kinematics
+    def palm_pose(self, side: str) -> Pose:
+        body = self._palm[side]
+        return Pose(self.data.xpos[body].copy(), self.data.xmat[body].reshape(3, 3).copy())
+
+    def shoulder_position(self, side: str) -> np.ndarray:
+        return self.data.xpos[self._shoulder[side]].copy()
+
+    def fingertip_positions(self, side: str) -> dict[str, np.ndarray]:
+        return {f: self.data.site_xpos[s].copy() for f, s in self._tips[side].items()}
+
+    def hand_geoms(self, side: str, fingers: Collection[str] | None = None) -> frozenset[int]:
+        """Geom ids of a hand (all of it, or only the distal pads of `fingers`)."""
+        if fingers is not None:
+            return frozenset(self._distal[side][f] for f in fingers)
+        palm_root = self.model.body(self.scene.robot.palm_body(side)).parentid
+        ids = set()
+        for g, s in self.scene.robot_geom_side.items():
+            b = self.model.geom_bodyid[g]
+            while b not in (0, palm_root):
+                b = self.model.body_parentid[b]
+            if s == side and b == palm_root:
+                ids.add(g)
+        return frozenset(ids)
+
+    # -- collisions
+    def collisions(self, allow_object: Collection[int] = (), tolerance: float = 1e-4, first_only: bool = False) -> list[Contact]:
+        """Penetrations deeper than `tolerance` at the current state, excluding the object resting
+        on the table and robot geoms in `allow_object` touching the object (intended contacts)."""
+        m, d = self.model, self.data
+        mujoco.mj_collision(m, d)
+        side_of = self.scene.robot_geom_side
+        objects = self.scene.object_geoms
+        found: list[Contact] = []
+        for i in range(d.ncon):
+            contact = d.contact[i]
+            if contact.dist >= -tolerance:
+                continue
+            g1, g2 = int(contact.geom1), int(contact.geom2)
+            robot1 = g1 in side_of or g1 in self._body_geoms
+            robot2 = g2 in side_of or g2 in self._body_geoms
+            if not (robot1 or robot2):
+                continue  # object–table
+            other = g2 if robot1 else g1
+            mine = g1 if robot1 else g2
+            if robot1 and robot2:
+                kind = "robot-robot"
+            elif other in objects:
+                if mine in allow_object:
+                    continue
+                kind = "robot-object"
+            elif other in self._table_geoms:
+                kind = "robot-table"
+            else:
+                kind = "robot-environment"
+            found.append(Contact(kind, self._geom_label(g1), self._geom_label(g2), -float(contact.dist)))
+            if first_only:
+                break
+        return found
+
+    def _geom_label(self, geom: int) -> str:
+        """A geom's name, or `body#index` for the unnamed geoms of the arm model."""
+        name = self.model.geom(geom).name
+        return name or f"{self.model.body(self.model.geom_bodyid[geom]).name}#{geom}"
+
+    def in_collision(self, allow_object: Collection[int] = (), tolerance: float = 1e-4) -> bool:
+        return bool(self.collisions(allow_object, tolerance, first_only=True))
+
+    # -- distances
+    def fingertip_distances(self, side: str, max_distance: float = 0.5) -> tuple[FingertipDistance, ...]:
+        """Signed distance from each finger's distal pad (its collision capsule) to the object:
+        the minimum over the object's convex parts (mj_geomDistance; exact for convex parts,
+        within GJK/EPA tolerance). Distances beyond `max_distance` are reported as it."""
+        m, d = self.model, self.data
+        out = []
+        for finger, geom in self._distal[side].items():
+            best = max_distance
+            best_fromto = np.full(6, np.nan)
+            for part in self._object_geoms:
+                dist = mujoco.mj_geomDistance(m, d, geom, part, max_distance, self._fromto)
+                if dist < best:
+                    best = dist
+                    best_fromto = self._fromto.copy()
+            out.append(FingertipDistance(finger, float(best), best_fromto[:3], best_fromto[3:]))
+        return tuple(out)
