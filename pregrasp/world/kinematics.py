@@ -267,7 +267,7 @@ class SceneQuery:
         """Geom ids of a hand (all of it, or only the distal pads of `fingers`)."""
         if fingers is not None:
             return frozenset(self._distal[side][f] for f in fingers)
-        palm_root = self.model.body(self.scene.robot.palm_body(side)).parentid
+        palm_root = int(self.model.body_parentid[self._palm[side]])
         ids = set()
         for g, s in self.scene.robot_geom_side.items():
             b = self.model.geom_bodyid[g]

@@ -394,6 +394,9 @@ def _prepare_hand(description: RobotDescription, side: str, kinematic_only: bool
     for finger in hand.fingers:
         _require(spec.site(finger.tip_site), "a site", finger.tip_site, description.path, f"hand.fingers.{finger.name}.tip_site")
         _require(spec.geom(finger.distal_geom), "a geom", finger.distal_geom, description.path, f"hand.fingers.{finger.name}.distal_geom")
+    for texture in list(spec.textures):  # the hand file's green skybox: the scene has its own
+        if texture.type == mujoco.mjtTexture.mjTEXTURE_SKYBOX:
+            spec.delete(texture)
     if side != hand.model_side:
         mirror_subtree_x(spec, root)
     contype, conaffinity = HAND_BITS[side]
@@ -419,6 +422,7 @@ def _prepare_hand(description: RobotDescription, side: str, kinematic_only: bool
 def _prepare_arm(description: RobotDescription) -> mujoco.MjSpec:
     arm = description.arm
     spec = arm.model.load("arm")
+    spec.nuser_actuator = -1
     path = description.path
     _require(spec.body(arm.root_body), "a body", arm.root_body, path, "arm.root_body")
     _require(spec.body(arm.shoulder_body), "a body", arm.shoulder_body, path, "arm.shoulder_body")

@@ -135,6 +135,8 @@ def build_scene_spec(robot: Robot, obj: ObjectModel | None, table: Table) -> muj
     spec.visual.global_.offwidth = 1920
     spec.visual.global_.offheight = 1080
     spec.visual.headlight.ambient = [0.35, 0.35, 0.35]
+    spec.add_texture(name="sky", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX, builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT,
+                     rgb1=[0.93, 0.95, 0.98], rgb2=[0.75, 0.8, 0.88], width=64, height=64)
     spec.worldbody.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[4, 4, 0.1],
                             rgba=[0.82, 0.84, 0.86, 1.0], contype=0, conaffinity=0)
     spec.worldbody.add_light(name="key", pos=[0.6, -1.0, 3.0], dir=[0.0, 0.3, -1.0], diffuse=[0.7, 0.7, 0.7])

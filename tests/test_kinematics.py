@@ -1,0 +1,123 @@
+"""Forward and inverse kinematics, collision queries and fingertip distances on the real model."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pregrasp.world.kinematics import Pose, SceneQuery, arm_ik, rotation_angle
+from pregrasp.world.scene import TablePose
+from tests.conftest import BOX_EXTENTS
+
+
+def test_ik_fk_round_trip_20_random_reachable_poses(robot, box_scene, rng):
+    """Targets are FK of random configurations (so reachable); IK from home, checked on the scene model."""
+    ik = arm_ik(robot, "right")
+    query = SceneQuery(box_scene)
+    lo, hi = ik.limits[:, 0], ik.limits[:, 1]
+    solved = 0
+    for _ in range(20):
+        target = ik.fk(lo + (hi - lo) * rng.uniform(0.2, 0.8, size=len(lo)))
+        result = ik.solve(target, restarts=8, rng=rng)
+        assert result.success, result
+        query.set_arm("right", result.q)
+        palm = query.palm_pose("right")
+        assert np.linalg.norm(palm.pos - target.pos) < 1e-3
+        assert rotation_angle(palm.rot, target.rot) < 0.01
+        assert np.all(result.q >= lo - 1e-9) and np.all(result.q <= hi + 1e-9)
+        solved += 1
+    assert solved == 20
+
+
+def test_ik_failure_is_a_value(robot):
+    ik = arm_ik(robot, "right")
+    result = ik.solve(Pose(np.array([3.0, -0.25, 1.0]), np.eye(3)))
+    assert not result.success
+    assert result.position_error > 1.0
+
+
+def test_home_pose_is_collision_free(box_scene):
+    query = SceneQuery(box_scene)
+    query.set_object(TablePose(0.7, -0.3, 0.2))
+    assert query.collisions() == []
+
+
+def _palm_down_fingers_down() -> np.ndarray:
+    """Palm frame with the fingers (palm z) pointing down and the palm facing the robot."""
+    return np.column_stack([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
+
+
+def test_palm_pushed_into_table_is_flagged(robot, box_scene):
+    query = SceneQuery(box_scene)
+    query.set_object(TablePose(1.1, 0.6, 0.0))  # far from the hand
+    ik = arm_ik(robot, "right")
+    table_z = box_scene.table.top_z
+    above = ik.solve(Pose(np.array([0.55, -0.35, table_z + 0.25]), _palm_down_fingers_down()), restarts=8)
+    assert above.success
+    query.set_arm("right", above.q)
+    assert query.collisions() == []
+    into = ik.solve(Pose(np.array([0.55, -0.35, table_z + 0.02]), _palm_down_fingers_down()), seed=above.q, restarts=8)
+    assert into.success
+    query.set_arm("right", into.q)
+    kinds = {c.kind for c in query.collisions()}
+    assert "robot-table" in kinds
+
+
+def _segment_box_distance(a: np.ndarray, b: np.ndarray, half: np.ndarray) -> float:
+    """Distance from segment ab to an axis-aligned box centred at 0 (dense sampling, then refine)."""
+    def dist(t: np.ndarray) -> np.ndarray:
+        p = a[None, :] + t[:, None] * (b - a)[None, :]
+        return np.linalg.norm(np.maximum(np.abs(p) - half, 0.0), axis=1)
+    t = np.linspace(0.0, 1.0, 20001)
+    d = dist(t)
+    i = int(np.argmin(d))
+    fine = np.linspace(t[max(i - 1, 0)], t[min(i + 1, len(t) - 1)], 20001)
+    return float(dist(fine).min())
+
+
+def test_fingertip_distance_matches_analytic_box_distance(robot, box_scene, rng):
+    query = SceneQuery(box_scene)
+    pose = TablePose(0.60, -0.35, 0.0)
+    query.set_object(pose)
+    ik = arm_ik(robot, "right")
+    centre = np.array([pose.x, pose.y, box_scene.table.top_z + BOX_EXTENTS[2] / 2])
+    half = np.array(BOX_EXTENTS) / 2
+    model, data = box_scene.model, query.data
+    checked = 0
+    for k in range(10):
+        target = Pose(centre + np.array([-0.05 + 0.012 * k, 0.01 * (k % 3), 0.13 + 0.006 * k]), _palm_down_fingers_down())
+        result = ik.solve(target, restarts=4, rng=rng)
+        assert result.success
+        query.set_arm("right", result.q)
+        for tip in query.fingertip_distances("right"):
+            geom = model.geom(robot.distal_geoms("right")[tip.finger]).id
+            radius, half_len = model.geom_size[geom][:2]
+            axis = data.geom_xmat[geom].reshape(3, 3)[:, 2]
+            a = data.geom_xpos[geom] - half_len * axis - centre
+            b = data.geom_xpos[geom] + half_len * axis - centre
+            expected = _segment_box_distance(a, b, half) - radius
+            if 0.0 < expected < 0.1:
+                assert tip.distance == pytest.approx(expected, abs=1e-4)
+                assert np.linalg.norm(tip.object_point - tip.finger_point) == pytest.approx(expected, abs=1e-4)
+                checked += 1
+    assert checked >= 10
+
+
+def test_allowed_finger_contacts_are_not_collisions(robot, box_scene):
+    query = SceneQuery(box_scene)
+    pose = TablePose(0.60, -0.35, 0.0)
+    query.set_object(pose)
+    ik = arm_ik(robot, "right")
+    top = box_scene.table.top_z + BOX_EXTENTS[2]
+    # Find the palm height at which the middle fingertip just presses 2 mm into the box top.
+    result = ik.solve(Pose(np.array([pose.x, pose.y, top + 0.25]), _palm_down_fingers_down()), restarts=8)
+    query.set_arm("right", result.q)
+    mf = {t.finger: t for t in query.fingertip_distances("right")}["mf"]
+    target = Pose(query.palm_pose("right").pos - np.array([0, 0, mf.distance + 0.002]), _palm_down_fingers_down())
+    pressed = ik.solve(target, seed=result.q)
+    assert pressed.success
+    query.set_arm("right", pressed.q)
+    contacts = query.collisions()
+    assert any(c.kind == "robot-object" for c in contacts)
+    allowed = query.hand_geoms("right")
+    assert not any(c.kind == "robot-object" for c in query.collisions(allow_object=allowed))
