@@ -1,0 +1,77 @@
+"""Grasp quality: the Ferrari–Canny epsilon (L1 / Q1) of a set of frictional point contacts.
+
+Convention (DESIGN.md): each contact's Coulomb cone is linearised with `edges` unit-normal
+edges f_ij = n_i + μ (cos θ_j t1_i + sin θ_j t2_i), θ_j = 2πj/edges, where n_i is the inward
+contact normal (pointing into the object) and t1_i, t2_i span its tangent plane. Each edge gives
+the wrench w_ij = (f_ij, (p_i − c) × f_ij / L), with c the object's reference point (its centre)
+and L the characteristic length that turns torques into forces (we use the radius of the
+object's bounding sphere about c unless told otherwise). The grasp wrench space is
+conv{w_ij}; epsilon is the radius of the largest origin-centred ball inside it, and 0 when the
+origin is not in its interior (no force closure).
+
+Reference values (tests): the 6-D cross-polytope ±e_i gives 1/√6; a cube of half-width 0.05 m
+with one contact at each face centre, μ = 0.5, L = 0.05, gives 1/√6 with 8 edges and
+1/(2√3) with 4; two antipodal point contacts give 0.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import ConvexHull, QhullError
+
+
+def tangent_basis(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Two unit vectors completing `normal` to a right-handed orthonormal frame (deterministic)."""
+    n = normal / np.linalg.norm(normal)
+    helper = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    t1 = np.cross(n, helper)
+    t1 /= np.linalg.norm(t1)
+    return t1, np.cross(n, t1)
+
+
+def contact_wrenches(
+    points: np.ndarray, normals: np.ndarray, friction: float, centre: np.ndarray, length: float, edges: int = 8
+) -> np.ndarray:
+    """(n·edges, 6) primitive wrenches of the linearised friction cones (module docstring)."""
+    points = np.atleast_2d(np.asarray(points, dtype=float))
+    normals = np.atleast_2d(np.asarray(normals, dtype=float))
+    if points.shape != normals.shape or points.shape[1] != 3:
+        raise ValueError("points and normals must both be (n, 3)")
+    if not length > 0:
+        raise ValueError("the characteristic length must be positive")
+    angles = 2.0 * np.pi * np.arange(edges) / edges
+    wrenches = []
+    for p, n in zip(points, normals):
+        n = n / np.linalg.norm(n)
+        t1, t2 = tangent_basis(n)
+        arm = p - centre
+        for a in angles:
+            f = n + friction * (np.cos(a) * t1 + np.sin(a) * t2)
+            wrenches.append(np.concatenate([f, np.cross(arm, f) / length]))
+    return np.array(wrenches)
+
+
+def epsilon_of_wrenches(wrenches: np.ndarray) -> float:
+    """Radius of the largest origin-centred ball in conv(wrenches); 0 if the origin is not interior."""
+    w = np.asarray(wrenches, dtype=float)
+    if len(w) <= w.shape[1] or np.linalg.matrix_rank(w, tol=1e-9) < w.shape[1]:
+        return 0.0  # the wrenches do not span the space: some direction cannot be resisted
+    try:
+        hull = ConvexHull(w)
+    except QhullError:
+        return 0.0
+    # Facet equations a·x + b <= 0 inside, with |a| = 1: the origin's distance to facet is -b.
+    offsets = -hull.equations[:, -1]
+    return float(max(0.0, offsets.min()))
+
+
+def ferrari_canny_epsilon(
+    points: np.ndarray,
+    normals: np.ndarray,
+    friction: float,
+    centre: np.ndarray,
+    length: float,
+    edges: int = 8,
+) -> float:
+    """Ferrari–Canny epsilon of point contacts with friction (see the module docstring)."""
+    return epsilon_of_wrenches(contact_wrenches(points, normals, friction, np.asarray(centre, dtype=float), length, edges))

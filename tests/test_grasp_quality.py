@@ -1,0 +1,74 @@
+"""Ferrari–Canny epsilon against independent reference values (DESIGN.md)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pregrasp.grasp.quality import contact_wrenches, epsilon_of_wrenches, ferrari_canny_epsilon, tangent_basis
+
+
+def _cube_face_contacts(half: float = 0.05) -> tuple[np.ndarray, np.ndarray]:
+    points, normals = [], []
+    for axis in range(3):
+        for sign in (1.0, -1.0):
+            p = np.zeros(3)
+            p[axis] = sign * half
+            points.append(p)
+            normals.append(-p / half)  # inward
+    return np.array(points), np.array(normals)
+
+
+def test_cross_polytope():
+    assert epsilon_of_wrenches(np.vstack([np.eye(6), -np.eye(6)])) == pytest.approx(1 / np.sqrt(6), abs=1e-9)
+
+
+@pytest.mark.parametrize(("edges", "expected"), [(8, 0.40825), (4, 0.28868)])
+def test_cube_six_face_contacts(edges, expected):
+    points, normals = _cube_face_contacts()
+    eps = ferrari_canny_epsilon(points, normals, friction=0.5, centre=np.zeros(3), length=0.05, edges=edges)
+    assert eps == pytest.approx(expected, abs=1e-5)
+
+
+def test_two_antipodal_point_contacts_have_no_closure():
+    points = np.array([[0.05, 0.0, 0.0], [-0.05, 0.0, 0.0]])
+    normals = np.array([[-1.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
+    assert ferrari_canny_epsilon(points, normals, 0.5, np.zeros(3), 0.05) == 0.0
+
+
+def test_contacts_on_one_side_have_no_closure():
+    points, normals = _cube_face_contacts()
+    top_only = points[2:3].repeat(4, axis=0) + np.array([[0.01, 0, 0], [-0.01, 0, 0], [0, 0.01, 0], [0, -0.01, 0]])
+    assert ferrari_canny_epsilon(top_only, normals[2:3].repeat(4, axis=0), 0.5, np.zeros(3), 0.05) == 0.0
+
+
+def test_epsilon_is_invariant_to_rotating_the_grasp(rng):
+    points, normals = _cube_face_contacts()
+    q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    rot = q * np.sign(np.linalg.det(q))
+    base = ferrari_canny_epsilon(points, normals, 0.5, np.zeros(3), 0.05, edges=16)
+    turned = ferrari_canny_epsilon(points @ rot.T, normals @ rot.T, 0.5, np.zeros(3), 0.05, edges=16)
+    assert turned == pytest.approx(base, rel=0.03)  # the cone edges turn with the tangent basis only approximately
+
+
+def test_more_friction_gives_a_better_grasp():
+    points, normals = _cube_face_contacts()
+    low = ferrari_canny_epsilon(points, normals, 0.2, np.zeros(3), 0.05)
+    high = ferrari_canny_epsilon(points, normals, 0.8, np.zeros(3), 0.05)
+    assert 0.0 < low < high
+
+
+def test_tangent_basis_is_orthonormal(rng):
+    for _ in range(10):
+        n = rng.normal(size=3)
+        t1, t2 = tangent_basis(n)
+        frame = np.column_stack([t1, t2, n / np.linalg.norm(n)])
+        np.testing.assert_allclose(frame.T @ frame, np.eye(3), atol=1e-12)
+        assert np.linalg.det(frame) == pytest.approx(1.0)
+
+
+def test_bad_input():
+    with pytest.raises(ValueError, match="characteristic length"):
+        contact_wrenches(np.zeros((1, 3)), np.array([[0, 0, 1.0]]), 0.5, np.zeros(3), 0.0)
+    with pytest.raises(ValueError, match=r"\(n, 3\)"):
+        contact_wrenches(np.zeros((2, 3)), np.array([[0, 0, 1.0]]), 0.5, np.zeros(3), 1.0)
