@@ -12,7 +12,7 @@ thumb is on +x for a right hand, on -x for the (mirrored) left hand.
 from __future__ import annotations
 
 import functools
-from collections.abc import Collection
+from collections.abc import Callable, Collection
 from dataclasses import dataclass
 
 import mink
@@ -132,9 +132,13 @@ class ArmIK:
         rotation_tolerance: float = 5e-3,
         restarts: int = 0,
         rng: np.random.Generator | None = None,
+        accept: Callable[[np.ndarray], bool] | None = None,
     ) -> IKResult:
         """Joint values that put the palm at `target`, from `seed` (default: home), with up to
-        `restarts` extra attempts from seeded random configurations if the first fails."""
+        `restarts` extra attempts from seeded random configurations if the first fails.
+
+        `accept(q)` can reject a converged solution (e.g. one in collision); the search then
+        goes on with the next seed, and a rejected solution is reported as a failure."""
         seeds = [np.asarray(seed if seed is not None else self.home, dtype=float)]
         if restarts:
             rng = rng if rng is not None else np.random.default_rng(0)
@@ -143,6 +147,10 @@ class ArmIK:
         best: IKResult | None = None
         for start in seeds:
             result = self._solve_from(target, start, max_iterations, position_tolerance, rotation_tolerance)
+            if result.success and accept is not None and not accept(result.q):
+                result = IKResult(False, result.q, result.position_error, result.rotation_error, result.iterations)
+                best = best if best is not None else result
+                continue
             if result.success:
                 return result
             if best is None or result.position_error < best.position_error:
@@ -207,6 +215,79 @@ class FingertipDistance:
     object_point: np.ndarray
 
 
+@dataclass(frozen=True)
+class FingerChain:
+    """One finger of one hand, resolved in the scene model.
+
+    `couplings` are the model's tendon couplings inside the chain (the Shadow Hand's J0 follows
+    J1: 0.00705·q_J0 = 0.00805·q_J1 within ±1 mm of tendon): (follower, leader, ratio) with
+    q_follower = ratio · q_leader, as indices into `joints`.
+    """
+
+    side: str
+    name: str
+    joints: tuple[str, ...]
+    qpos: np.ndarray
+    dofs: np.ndarray
+    limits: np.ndarray  # (n, 2)
+    distal_geom: int
+    distal_body: int
+    couplings: tuple[tuple[int, int, float], ...]
+
+    @property
+    def free(self) -> np.ndarray:
+        """Indices of the joints that are not followers: the chain's independent DoF."""
+        followers = {f for f, _, _ in self.couplings}
+        return np.array([i for i in range(len(self.joints)) if i not in followers], dtype=int)
+
+    def expand(self, free_values: np.ndarray) -> np.ndarray:
+        """Joint values of the whole chain from the independent ones (followers set by coupling)."""
+        q = np.zeros(len(self.joints))
+        q[self.free] = free_values
+        for follower, leader, ratio in self.couplings:
+            q[follower] = ratio * q[leader]
+        return np.clip(q, self.limits[:, 0], self.limits[:, 1])
+
+    def free_limits(self) -> np.ndarray:
+        """Limits of the independent joints, narrowed so that their followers stay in range."""
+        lim = self.limits.copy()
+        for follower, leader, ratio in self.couplings:
+            lo, hi = sorted((self.limits[follower, 0] / ratio, self.limits[follower, 1] / ratio))
+            lim[leader] = [max(lim[leader, 0], lo), min(lim[leader, 1], hi)]
+        return lim[self.free]
+
+
+def finger_chains(scene: Scene, side: str) -> tuple[FingerChain, ...]:
+    """The finger chains of one hand, with the tendon couplings the model declares."""
+    m = scene.model
+    robot = scene.robot
+    chains = []
+    for finger in robot.finger_names():
+        names = robot.finger_joints(side, finger)
+        ids = [m.joint(n).id for n in names]
+        couplings = []
+        for t in range(m.ntendon):
+            adr, num = m.tendon_adr[t], m.tendon_num[t]
+            narrow = m.tendon_limited[t] and m.tendon_range[t, 1] - m.tendon_range[t, 0] < 0.01
+            joints = [int(m.wrap_objid[adr + i]) for i in range(num)]
+            if num == 2 and narrow and all(j in ids for j in joints):
+                c0, c1 = m.wrap_prm[adr], m.wrap_prm[adr + 1]
+                # c0 q_a + c1 q_b = 0  ->  the joint nearer the tip (later in the chain) follows.
+                a, b = ids.index(joints[0]), ids.index(joints[1])
+                follower, leader, ratio = (a, b, -c1 / c0) if a > b else (b, a, -c0 / c1)
+                couplings.append((follower, leader, float(ratio)))
+        geom = m.geom(robot.distal_geoms(side)[finger]).id
+        chains.append(
+            FingerChain(
+                side=side, name=finger, joints=names,
+                qpos=np.array([m.jnt_qposadr[j] for j in ids]), dofs=np.array([m.jnt_dofadr[j] for j in ids]),
+                limits=m.jnt_range[ids].copy(), distal_geom=geom, distal_body=int(m.geom_bodyid[geom]),
+                couplings=tuple(couplings),
+            )
+        )
+    return tuple(chains)
+
+
 class SceneQuery:
     """Kinematic queries on one scene, with its own `MjData` (one per thread or process)."""
 
@@ -248,6 +329,33 @@ class SceneQuery:
         self.data.qpos[self.scene.object_qpos] = qpos
         if forward:
             mujoco.mj_kinematics(self.model, self.data)
+
+    def forward(self) -> None:
+        """Recompute forward kinematics after `set_qpos(..., forward=False)` calls."""
+        mujoco.mj_kinematics(self.model, self.data)
+
+    def set_qpos(self, index: np.ndarray, values: np.ndarray, forward: bool = True) -> None:
+        """Set chosen qpos entries (e.g. a finger chain's) and optionally run FK."""
+        self.data.qpos[index] = values
+        if forward:
+            mujoco.mj_kinematics(self.model, self.data)
+
+    def point_jacobian(self, body: int, point: np.ndarray, dofs: np.ndarray) -> np.ndarray:
+        """(3, len(dofs)) translational Jacobian of a world point fixed to `body` (needs current FK)."""
+        mujoco.mj_comPos(self.model, self.data)
+        jacp = np.zeros((3, self.model.nv))
+        mujoco.mj_jac(self.model, self.data, jacp, None, np.asarray(point, dtype=float), body)
+        return jacp[:, dofs]
+
+    def geom_distance(self, geom: int, max_distance: float = 0.5) -> tuple[float, np.ndarray, np.ndarray]:
+        """Signed distance from a geom to the object (minimum over its convex parts), with the
+        nearest points on the geom and on the object."""
+        best, best_fromto = max_distance, np.full(6, np.nan)
+        for part in self._object_geoms:
+            dist = mujoco.mj_geomDistance(self.model, self.data, geom, part, max_distance, self._fromto)
+            if dist < best:
+                best, best_fromto = dist, self._fromto.copy()
+        return float(best), best_fromto[:3], best_fromto[3:]
 
     def configuration(self) -> np.ndarray:
         return self.data.qpos[self.scene.qpos_index].copy()
@@ -325,15 +433,8 @@ class SceneQuery:
         """Signed distance from each finger's distal pad (its collision capsule) to the object:
         the minimum over the object's convex parts (mj_geomDistance; exact for convex parts,
         within GJK/EPA tolerance). Distances beyond `max_distance` are reported as it."""
-        m, d = self.model, self.data
         out = []
         for finger, geom in self._distal[side].items():
-            best = max_distance
-            best_fromto = np.full(6, np.nan)
-            for part in self._object_geoms:
-                dist = mujoco.mj_geomDistance(m, d, geom, part, max_distance, self._fromto)
-                if dist < best:
-                    best = dist
-                    best_fromto = self._fromto.copy()
-            out.append(FingertipDistance(finger, float(best), best_fromto[:3], best_fromto[3:]))
+            dist, on_finger, on_object = self.geom_distance(geom, max_distance)
+            out.append(FingertipDistance(finger, dist, on_finger, on_object))
         return tuple(out)
