@@ -3,6 +3,7 @@
 With the hand placed (the arm already at its pose), each finger chain is moved from the template
 configuration toward the object's nearest surface by an iterative, damped least-squares IK on the
 distal pad's nearest point, until the pad touches (|d| ≤ tolerance) or the chain's limits stop it.
+The table is an obstacle: a chain whose links enter it is treated like a pad inside the object.
 The search is local, so the hand keeps its template shape (§4.4: "prevents awkward hand
 configurations ... even if no fingertip contact is made the fingertips are close").
 
@@ -84,7 +85,7 @@ def adapt_fingers(
     free_q = {}
     for chain in chains:
         values = np.array([start.get(j, 0.0) for j in chain.joints])
-        free_q[chain.name] = np.clip(values[chain.free], *chain.free_limits().T)
+        free_q[chain.name] = np.clip(values[chain.free], *chain.free_limit_array.T)
         query.set_qpos(chain.qpos, chain.expand(free_q[chain.name]), forward=False)
     query.forward()
 
@@ -100,19 +101,20 @@ def adapt_fingers(
                 continue
             dist, on_finger, on_object = query.geom_distance(chain.distal_geom)
             q = free_q[chain.name]
-            limits = chain.free_limits()
-            if abs(dist) <= contact_tolerance:
+            limits = chain.free_limit_array
+            blocked = query.table_penetration(chain.geoms) > contact_tolerance
+            if abs(dist) <= contact_tolerance and not blocked:
                 moving.discard(chain.name)
                 continue
-            if dist > contact_tolerance:
+            if dist > contact_tolerance and not blocked:
                 outside[chain.name] = q
             else:
                 inside[chain.name] = q
             if chain.name in outside and chain.name in inside:
                 # bracketed: bisect between the last outside and inside configurations
                 new_q = 0.5 * (outside[chain.name] + inside[chain.name])
-            elif dist < -contact_tolerance:
-                # started inside: open toward the extended hand until out
+            elif dist < -contact_tolerance or blocked:
+                # started inside the object or the table: open toward the extended hand until out
                 q_open = np.clip(np.zeros_like(q), limits[:, 0], limits[:, 1])
                 new_q = q - 0.5 * (q - q_open)
             else:

@@ -233,8 +233,9 @@ class FingerChain:
     distal_geom: int
     distal_body: int
     couplings: tuple[tuple[int, int, float], ...]
+    geoms: tuple[int, ...] = ()  # collision geoms of the chain's links
 
-    @property
+    @functools.cached_property
     def free(self) -> np.ndarray:
         """Indices of the joints that are not followers: the chain's independent DoF."""
         followers = {f for f, _, _ in self.couplings}
@@ -247,6 +248,10 @@ class FingerChain:
         for follower, leader, ratio in self.couplings:
             q[follower] = ratio * q[leader]
         return np.clip(q, self.limits[:, 0], self.limits[:, 1])
+
+    @functools.cached_property
+    def free_limit_array(self) -> np.ndarray:
+        return self.free_limits()
 
     def free_limits(self) -> np.ndarray:
         """Limits of the independent joints, narrowed so that their followers stay in range."""
@@ -277,12 +282,14 @@ def finger_chains(scene: Scene, side: str) -> tuple[FingerChain, ...]:
                 follower, leader, ratio = (a, b, -c1 / c0) if a > b else (b, a, -c0 / c1)
                 couplings.append((follower, leader, float(ratio)))
         geom = m.geom(robot.distal_geoms(side)[finger]).id
+        bodies = {int(m.jnt_bodyid[j]) for j in ids}
+        link_geoms = tuple(g for g in range(m.ngeom) if m.geom_bodyid[g] in bodies and (m.geom_contype[g] or m.geom_conaffinity[g]))
         chains.append(
             FingerChain(
                 side=side, name=finger, joints=names,
                 qpos=np.array([m.jnt_qposadr[j] for j in ids]), dofs=np.array([m.jnt_dofadr[j] for j in ids]),
                 limits=m.jnt_range[ids].copy(), distal_geom=geom, distal_body=int(m.geom_bodyid[geom]),
-                couplings=tuple(couplings),
+                couplings=tuple(couplings), geoms=link_geoms,
             )
         )
     return tuple(chains)
@@ -307,6 +314,7 @@ class SceneQuery:
         self._table_geoms = frozenset(g for g in range(m.ngeom) if m.body(m.geom_bodyid[g]).name == "table")
         self._body_geoms = frozenset(g for g in range(m.ngeom) if m.geom(g).name in ("torso", "head"))
         self._object_geoms = tuple(sorted(scene.object_geoms))
+        self._object_geom_array = np.array(self._object_geoms, dtype=int)
         self._fromto = np.zeros(6)
 
     # -- state
@@ -349,13 +357,35 @@ class SceneQuery:
 
     def geom_distance(self, geom: int, max_distance: float = 0.5) -> tuple[float, np.ndarray, np.ndarray]:
         """Signed distance from a geom to the object (minimum over its convex parts), with the
-        nearest points on the geom and on the object."""
+        nearest points on the geom and on the object.
+
+        Parts are visited nearest first by a bounding-sphere lower bound and skipped once the
+        bound exceeds the best distance found (exact: the bound never overestimates)."""
         best, best_fromto = max_distance, np.full(6, np.nan)
-        for part in self._object_geoms:
-            dist = mujoco.mj_geomDistance(self.model, self.data, geom, part, max_distance, self._fromto)
+        parts = self._object_geom_array
+        if len(parts) > 1:
+            gap = np.linalg.norm(self.data.geom_xpos[parts] - self.data.geom_xpos[geom], axis=1)
+            bounds = gap - self.model.geom_rbound[parts] - self.model.geom_rbound[geom]
+            order = np.argsort(bounds)
+            parts, bounds = parts[order], bounds[order]
+        else:
+            bounds = np.full(len(parts), -np.inf)
+        for part, bound in zip(parts, bounds):
+            if bound > best:
+                break
+            dist = mujoco.mj_geomDistance(self.model, self.data, geom, int(part), max_distance, self._fromto)
             if dist < best:
                 best, best_fromto = dist, self._fromto.copy()
         return float(best), best_fromto[:3], best_fromto[3:]
+
+    def table_penetration(self, geoms: Collection[int], max_distance: float = 0.05) -> float:
+        """Deepest penetration (m, ≥ 0) of the given geoms into the table top."""
+        deepest = 0.0
+        for geom in geoms:
+            for table in self._table_geoms:
+                dist = mujoco.mj_geomDistance(self.model, self.data, geom, table, max_distance, self._fromto)
+                deepest = max(deepest, -dist)
+        return deepest
 
     def configuration(self) -> np.ndarray:
         return self.data.qpos[self.scene.qpos_index].copy()
@@ -386,9 +416,12 @@ class SceneQuery:
         return frozenset(ids)
 
     # -- collisions
-    def collisions(self, allow_object: Collection[int] = (), tolerance: float = 1e-4, first_only: bool = False) -> list[Contact]:
+    def collisions(
+        self, allow_object: Collection[int] = (), tolerance: float = 1e-4, first_only: bool = False, ignore: Collection[int] = ()
+    ) -> list[Contact]:
         """Penetrations deeper than `tolerance` at the current state, excluding the object resting
-        on the table and robot geoms in `allow_object` touching the object (intended contacts)."""
+        on the table, robot geoms in `allow_object` touching the object (intended contacts) and
+        any contact of a geom in `ignore`."""
         m, d = self.model, self.data
         mujoco.mj_collision(m, d)
         side_of = self.scene.robot_geom_side
@@ -399,6 +432,8 @@ class SceneQuery:
             if contact.dist >= -tolerance:
                 continue
             g1, g2 = int(contact.geom1), int(contact.geom2)
+            if g1 in ignore or g2 in ignore:
+                continue
             robot1 = g1 in side_of or g1 in self._body_geoms
             robot2 = g2 in side_of or g2 in self._body_geoms
             if not (robot1 or robot2):
@@ -425,8 +460,8 @@ class SceneQuery:
         name = self.model.geom(geom).name
         return name or f"{self.model.body(self.model.geom_bodyid[geom]).name}#{geom}"
 
-    def in_collision(self, allow_object: Collection[int] = (), tolerance: float = 1e-4) -> bool:
-        return bool(self.collisions(allow_object, tolerance, first_only=True))
+    def in_collision(self, allow_object: Collection[int] = (), tolerance: float = 1e-4, ignore: Collection[int] = ()) -> bool:
+        return bool(self.collisions(allow_object, tolerance, first_only=True, ignore=ignore))
 
     # -- distances
     def fingertip_distances(self, side: str, max_distance: float = 0.5) -> tuple[FingertipDistance, ...]:

@@ -1,0 +1,291 @@
+"""Phase 2 of the paper (§4.3, §4.4, Fig. 4): from template preshapes to adapted, rated hand poses.
+
+For each preshape of the category and each of its 27 starting poses:
+
+1. discard poses out of the arm's reach (a sphere test, then IK of the palm at the contact
+   pose) or in collision with the table, the robot or — in free space — the object; this is
+   cheap and comes before any adaptation (§4.4: "we first check each starting pose for current
+   reachability");
+2. move the hand once into the object (the contact pose) and adapt each finger chain to the
+   object's surface (`pregrasp.adapt.fingers`);
+3. rate the adaptation with Q_p (eq. 7);
+
+and return the adaptations above the threshold, best first. When none is above it, new starting
+poses are made (Fig. 4 right, "2c"): with the template configuration c, the hand is moved toward
+the closest surface points of its fingertips (the mean displacement of the pads that are not yet
+touching, a least-squares translation) and the fingers are adapted again.
+
+Every preshape is evaluated independently (`adapt_preshape`), so callers may run them in
+parallel; the IK solver and the scene query are built once per process and shared.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from pregrasp.adapt.fingers import FingerAdaptation, FingerContact, adapt_fingers
+from pregrasp.adapt.rating import PreshapeScore, PreshapeWeights, finger_force_capacity, preshape_score, pushing_force_needed
+from pregrasp.adapt.starting_poses import StartingPose, StartingPoseTemplate, starting_poses
+from pregrasp.world.kinematics import FingerChain, Pose, SceneQuery, arm_ik, finger_chains
+from pregrasp.world.scene import Scene, TablePose
+
+HAND_FRICTION = 1.0  # hand–object friction (the Shadow Hand model's geoms, DESIGN.md)
+
+
+@dataclass(frozen=True)
+class PreshapeInput:
+    """What phase 2 needs of a preshape S = (c, P, C_S, G, M), eq. (2)."""
+
+    name: str
+    side: str  # the acting hand: "right" or "left"
+    hand_config: Mapping[str, float]  # c, by hand-local joint name ("FFJ2"); omitted joints are 0
+    template: StartingPoseTemplate  # (x_s, f, d, r, w) of eq. (4), for P
+    region_size: float  # size(F) of its manipulation's final region, relative to the table (eq. 7)
+    min_contacts: int = 2  # C_S: fingertips that must touch the object
+
+
+@dataclass(frozen=True)
+class AdaptationConfig:
+    weights: PreshapeWeights = PreshapeWeights()
+    threshold: float = 5.0  # Q_p below this is not good enough (e.g. 2 contacts + satisfied C_S)
+    contact_tolerance: float = 1e-3  # |d| of a touching pad, m
+    reach_radius: float = 1.10  # shoulder to palm, m: beyond it no IK is tried
+    ik_restarts: int = 2
+    allowed_penetration: float = 2e-3  # non-pad hand parts inside the object, m
+    new_pose_iterations: int = 3  # 2c: hand moves toward the fingertips' closest points
+    new_pose_candidates: int = 3  # 2c: how many of the best rejected adaptations to retry
+    merge_distance: float = 1e-3  # starting positions closer than this are one pose
+
+
+@dataclass(frozen=True)
+class AdaptedPreshape:
+    """An adapted preshape: hand pose, arm and hand joints, contacts and its Q_p terms."""
+
+    name: str
+    side: str
+    modes: tuple[str, str, str]
+    contact_pose: Pose  # palm pose touching the object
+    start_pose: Pose  # palm pose in free space before the approach
+    arm_q: tuple[float, ...]  # IK joints (arm + wrist) at the contact pose
+    start_arm_q: tuple[float, ...]  # IK joints at the start pose
+    hand_q: Mapping[str, float]  # adapted finger joints (model names)
+    template_hand_q: Mapping[str, float]  # c (model names)
+    contacts: tuple[FingerContact, ...]
+    score: PreshapeScore
+    constraints_ok: bool
+    new_start: bool  # made by step 2c
+
+    @property
+    def n_contacts(self) -> int:
+        return sum(c.in_contact for c in self.contacts)
+
+
+@dataclass(frozen=True)
+class AdaptationResult:
+    """All adaptations above the threshold, best first, and what was discarded on the way."""
+
+    adapted: tuple[AdaptedPreshape, ...]
+    rejected: tuple[AdaptedPreshape, ...]  # adapted but below the threshold (best first)
+    counts: Mapping[str, int] = field(default_factory=dict)  # starting poses, unreachable, in collision, ...
+    elapsed_s: float = 0.0
+
+    @property
+    def best(self) -> AdaptedPreshape | None:
+        return self.adapted[0] if self.adapted else None
+
+
+class PreshapeAdapter:
+    """Shared state for adapting preshapes on one scene: the scene query, IK solvers, chains."""
+
+    def __init__(self, scene: Scene, config: AdaptationConfig = AdaptationConfig()):
+        self.scene = scene
+        self.config = config
+        self.query = SceneQuery(scene)
+        self.robot = scene.robot
+        self._chains = {side: finger_chains(scene, side) for side in self.robot.sides}
+        self._ik = {side: arm_ik(self.robot, side) for side in self.robot.sides}
+        m = scene.model
+        self._arm_limits = {side: m.jnt_range[[m.joint(j).id for j in self.robot.arm_joints(side)]] for side in self.robot.sides}
+        self._hand_geoms = {side: self.query.hand_geoms(side) for side in self.robot.sides}
+        self._finger_geoms = {side: frozenset(g for c in self._chains[side] for g in c.geoms) for side in self.robot.sides}
+        self._torque_limits = {
+            side: {c.name: self._chain_torque_limits(c) for c in self._chains[side]} for side in self.robot.sides
+        }
+
+    def _chain_torque_limits(self, chain: FingerChain) -> np.ndarray:
+        """Torque limit of each independent joint of a chain (its actuator's force range; followers
+        are driven through their leader's actuator)."""
+        m = self.scene.model
+        limits = []
+        for i in chain.free:
+            joint = m.joint(chain.joints[i]).id
+            acts = [a for a in range(m.nu) if m.actuator_trnid[a, 0] == joint and m.actuator_trntype[a] == 0]
+            limits.append(float(m.actuator_forcerange[acts[0], 1]) if acts else np.inf)
+        return np.array(limits)
+
+    # ---------------------------------------------------------------------------------------
+    def hand_template(self, preshape: PreshapeInput) -> dict[str, float]:
+        values = {j: 0.0 for j in self.robot.finger_joints(preshape.side)}
+        for local, value in preshape.hand_config.items():
+            values[self.robot.hand_joint(preshape.side, local)] = float(value)
+        return values
+
+    def _set_hand(self, side: str, values: Mapping[str, float]) -> None:
+        for chain in self._chains[side]:
+            q = np.array([values.get(j, 0.0) for j in chain.joints])
+            self.query.set_qpos(chain.qpos, chain.expand(q[chain.free]), forward=False)
+        self.query.forward()
+
+    def _arm_collision_free(self, side: str, at_contact: bool) -> bool:
+        """At the contact pose the hand reaches into the object and its fingers are adapted next:
+        only the arm, wrist and palm must be free. In free space (the start pose) all must be."""
+        if at_contact:
+            return not self.query.in_collision(allow_object=self._hand_geoms[side], ignore=self._finger_geoms[side])
+        return not self.query.in_collision()
+
+    def _solve_arm(self, side: str, target: Pose, seed: np.ndarray | None, at_contact: bool) -> np.ndarray | None:
+        ik = self._ik[side]
+
+        def accept(q: np.ndarray) -> bool:
+            self.query.set_arm(side, q)
+            return self._arm_collision_free(side, at_contact)
+
+        result = ik.solve(target, seed=seed, restarts=self.config.ik_restarts, rng=np.random.default_rng(0), accept=accept)
+        return result.q if result.success else None
+
+    def _constraints(self, preshape: PreshapeInput, adaptation: FingerAdaptation) -> bool:
+        """sat(C_S): enough pads touch, nothing but the pads enters the object, the fingers can push it."""
+        side = preshape.side
+        if adaptation.n_contacts < preshape.min_contacts:
+            return False
+        pads = self.query.hand_geoms(side, [c.finger for c in adaptation.contacts])
+        if self.query.in_collision(allow_object=pads, tolerance=self.config.allowed_penetration):
+            return False
+        obj = self.scene.object
+        needed = pushing_force_needed(obj.mass, obj.friction)
+        chains = {c.name: c for c in self._chains[side]}
+        jacobians, directions, torques = [], [], []
+        for contact in adaptation.contacts:
+            if not contact.in_contact:
+                continue
+            chain = chains[contact.finger]
+            normal = np.asarray(contact.object_point) - np.asarray(contact.finger_point)
+            if np.linalg.norm(normal) < 1e-9:  # touching exactly: push along the pad's outward side
+                normal = np.asarray(contact.object_point) - self.query.data.xpos[chain.distal_body]
+            normal = normal / np.linalg.norm(normal)
+            jac = self.query.point_jacobian(chain.distal_body, np.asarray(contact.finger_point), chain.dofs)[:, chain.free]
+            jacobians.append(jac)
+            directions.append(normal)
+            # a pad pressing down pushes sideways through friction: weight the vertical part by μ_hand
+            torques.append(self._torque_limits[side][chain.name] * (np.linalg.norm(normal[:2]) + HAND_FRICTION * abs(normal[2])))
+        return finger_force_capacity(jacobians, directions, torques) >= needed
+
+    def _rate(self, preshape: PreshapeInput, pose: StartingPose, arm_q: np.ndarray, start_q: np.ndarray,
+              template: Mapping[str, float], adaptation: FingerAdaptation, new_start: bool) -> AdaptedPreshape:
+        ok = self._constraints(preshape, adaptation)
+        arm_joints = len(self.robot.arm_joints(preshape.side))
+        score = preshape_score(
+            adaptation.n_contacts, preshape.region_size, ok, arm_q[:arm_joints], self._arm_limits[preshape.side], self.config.weights
+        )
+        return AdaptedPreshape(
+            name=preshape.name, side=preshape.side, modes=pose.modes, contact_pose=pose.contact, start_pose=pose.start,
+            arm_q=tuple(float(v) for v in arm_q), start_arm_q=tuple(float(v) for v in start_q),
+            hand_q=dict(adaptation.joint_values), template_hand_q=dict(template), contacts=adaptation.contacts,
+            score=score, constraints_ok=ok, new_start=new_start,
+        )
+
+    # ---------------------------------------------------------------------------------------
+    def adapt_preshape(self, preshape: PreshapeInput, object_pose: TablePose, counts: dict[str, int]) -> list[AdaptedPreshape]:
+        """Steps 1–3 for every starting pose of one preshape (module docstring)."""
+        side = preshape.side
+        obj = self.scene.object
+        self.query.set_object(object_pose)
+        centre_z = self.scene.table.top_z + float(obj.extents[2]) / 2
+        shoulder = self.query.shoulder_position(side)
+        template = self.hand_template(preshape)
+        poses = starting_poses(preshape.template, obj.extents, object_pose, centre_z, shoulder)
+        seen: list[np.ndarray] = []
+        results = []
+        for pose in poses:
+            counts["starting_poses"] = counts.get("starting_poses", 0) + 1
+            if any(np.linalg.norm(pose.contact.pos - p) < self.config.merge_distance for p in seen):
+                counts["duplicates"] = counts.get("duplicates", 0) + 1
+                continue
+            seen.append(pose.contact.pos)
+            adapted = self._adapt_at(preshape, pose, template, counts, new_start=False)
+            if adapted is not None:
+                results.append(adapted)
+        return results
+
+    def _adapt_at(self, preshape: PreshapeInput, pose: StartingPose, template: Mapping[str, float],
+                  counts: dict[str, int], new_start: bool) -> AdaptedPreshape | None:
+        side = preshape.side
+        shoulder = self.query.shoulder_position(side)
+        if np.linalg.norm(pose.contact.pos - shoulder) > self.config.reach_radius:
+            counts["unreachable"] = counts.get("unreachable", 0) + 1
+            return None
+        self._set_hand(side, template)
+        home = self._ik[side].home
+        arm_q = self._solve_arm(side, pose.contact, home, at_contact=True)
+        if arm_q is None:
+            counts["unreachable_or_colliding"] = counts.get("unreachable_or_colliding", 0) + 1
+            return None
+        start_q = self._solve_arm(side, pose.start, arm_q, at_contact=False)
+        if start_q is None:
+            counts["no_free_approach"] = counts.get("no_free_approach", 0) + 1
+            return None
+        self.query.set_arm(side, arm_q)
+        adaptation = adapt_fingers(self.query, self._chains[side], template, contact_tolerance=self.config.contact_tolerance)
+        counts["adapted"] = counts.get("adapted", 0) + 1
+        return self._rate(preshape, pose, arm_q, start_q, template, adaptation, new_start)
+
+    def new_starting_pose(self, preshape: PreshapeInput, rejected: AdaptedPreshape, counts: dict[str, int]) -> AdaptedPreshape | None:
+        """Step 2c: keep c, move the hand toward the closest surface points of its fingertips, adapt again."""
+        template = dict(rejected.template_hand_q)
+        current = rejected
+        for _ in range(self.config.new_pose_iterations):
+            free = [c for c in current.contacts if not c.in_contact and np.all(np.isfinite(c.object_point))]
+            if not free:
+                break
+            shift = np.mean([np.asarray(c.object_point) - np.asarray(c.finger_point) for c in free], axis=0)
+            contact = Pose(current.contact_pose.pos + shift, current.contact_pose.rot)
+            start = Pose(current.start_pose.pos + shift, current.start_pose.rot)
+            candidate = self._adapt_at(preshape, StartingPose(current.modes, contact, start), template, counts, new_start=True)
+            if candidate is None:
+                break
+            current = candidate
+            if candidate.score.total >= self.config.threshold:
+                return candidate
+        return current if current is not rejected else None
+
+
+def adapt_preshapes(
+    scene: Scene,
+    object_pose: TablePose,
+    preshapes: Sequence[PreshapeInput],
+    config: AdaptationConfig = AdaptationConfig(),
+    adapter: PreshapeAdapter | None = None,
+) -> AdaptationResult:
+    """Phase 2 for all preshapes of a category (module docstring)."""
+    started = time.perf_counter()
+    adapter = adapter if adapter is not None else PreshapeAdapter(scene, config)
+    counts: dict[str, int] = {}
+    everything: list[AdaptedPreshape] = []
+    by_name = {p.name: p for p in preshapes}
+    for preshape in preshapes:
+        everything.extend(adapter.adapt_preshape(preshape, object_pose, counts))
+    everything.sort(key=lambda a: -a.score.total)
+    good = [a for a in everything if a.score.total >= config.threshold]
+    bad = [a for a in everything if a.score.total < config.threshold]
+    if not good:
+        for rejected in bad[: config.new_pose_candidates]:
+            retried = adapter.new_starting_pose(by_name[rejected.name], rejected, counts)
+            if retried is not None and retried.score.total >= config.threshold:
+                good.append(retried)
+        good.sort(key=lambda a: -a.score.total)
+    counts["above_threshold"] = len(good)
+    return AdaptationResult(adapted=tuple(good), rejected=tuple(bad), counts=counts, elapsed_s=time.perf_counter() - started)
