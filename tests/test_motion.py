@@ -254,6 +254,11 @@ def test_boxed_in_goal_fails_within_the_time_limit(wall):
     assert "no path" in result.reason
     assert result.planning_time_s < 0.5 + 0.5
     assert plan_motion(query, names[:1], start[:1], goal[:1], time_limit=0.2).trajectory is None
+    budget = plan_path(query, names[:1], start[:1], goal[:1], time_limit=30.0, max_checks=2000)
+    assert not budget.success and "2000 collision checks" in budget.reason
+    assert 2000 <= budget.collision_checks < 2000 + 1000  # stops after the extension under way
+    again = plan_path(query, names[:1], start[:1], goal[:1], time_limit=30.0, max_checks=2000)
+    assert again.collision_checks == budget.collision_checks  # a budget is deterministic
 
 
 def test_bad_arguments_raise_value_errors(free):

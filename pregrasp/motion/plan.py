@@ -52,7 +52,8 @@ def plan_motion(
     time_limit: float = 1.0,
     resolution: float = DEFAULT_MAX_STEP,
     tolerance: float = 1e-4,
-    shortcut_attempts: int = 40,
+    max_checks: int | None = None,
+    shortcut_attempts: int = 20,
     dt: float = DEFAULT_DT,
     vmax: np.ndarray | None = None,
     amax: np.ndarray | None = None,
@@ -65,7 +66,7 @@ def plan_motion(
     amax = acceleration_limits(robot, joint_names) if amax is None else np.asarray(amax, dtype=float)
     path = plan_path(
         query, joint_names, start, goal, allow_object=allow_object, seed=seed,
-        time_limit=time_limit, resolution=resolution, tolerance=tolerance,
+        time_limit=time_limit, resolution=resolution, tolerance=tolerance, max_checks=max_checks,
     )
     if not path.success:
         return MotionResult(False, None, path.reason, path, path.waypoints, path.planning_time_s, 0.0, 0.0, path.collision_checks)

@@ -26,6 +26,7 @@ fraction of the space's maximum extent that `setStateValidityCheckingResolution`
 
 from __future__ import annotations
 
+import weakref
 from collections.abc import Sequence
 
 import mujoco
@@ -36,9 +37,21 @@ from pregrasp.world.scene import Scene
 DEFAULT_MAX_STEP = 0.005  # m: largest motion of any robot point between two collision checks
 
 
+_LEVER_CACHE: weakref.WeakKeyDictionary[mujoco.MjModel, dict[str, float]] = weakref.WeakKeyDictionary()
+
+
 def lever_arms(scene: Scene, joint_names: Sequence[str]) -> np.ndarray:
     """(n,) configuration-independent upper bounds L_i (m/rad) on how far a point of the robot
-    below joint i moves per radian of that joint (see the module docstring)."""
+    below joint i moves per radian of that joint (see the module docstring). Cached per model
+    and joint (the model is never modified)."""
+    cache = _LEVER_CACHE.setdefault(scene.model, {})
+    missing = [n for n in joint_names if n not in cache]
+    if missing:
+        cache.update(zip(missing, _compute_lever_arms(scene, missing)))
+    return np.array([cache[n] for n in joint_names])
+
+
+def _compute_lever_arms(scene: Scene, joint_names: Sequence[str]) -> np.ndarray:
     m = scene.model
     d = scene.new_data()  # any configuration: the chain lengths are constant
     mujoco.mj_kinematics(m, d)

@@ -17,7 +17,8 @@ numbers were drawn (it then logs an error, "Random number generation already sta
 we silence), so calling it before building each problem makes every RNG of that problem
 identical from run to run, in one process or across processes (tests check both). RRT-Connect
 returns its first solution, so the path does not depend on the time limit as long as one is
-found in time. Not thread-safe: two threads planning at once share the seed generator.
+found in time (or within the collision-check budget `max_checks`, which does not depend on the
+machine's load). Not thread-safe: two threads planning at once share the seed generator.
 
 Leak warnings. nanobind reports OMPL objects still alive when the interpreter exits. Every OMPL
 object here lives only inside `_rrt_connect` (no module-level state, no reference cycles: the
@@ -27,7 +28,7 @@ Python callbacks hold the checker, never the OMPL objects) and is released befor
 from __future__ import annotations
 
 import time
-from collections.abc import Collection, Sequence
+from collections.abc import Callable, Collection, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -78,6 +79,7 @@ def plan_path(
     resolution: float = DEFAULT_MAX_STEP,
     tolerance: float = 1e-4,
     planner_range: float | None = None,
+    max_checks: int | None = None,
 ) -> PathResult:
     """A collision-free path of `joint_names` from `start` to `goal`.
 
@@ -85,7 +87,9 @@ def plan_path(
     (m), contacts of `allow_object` geoms with the object excepted. `resolution` (m) is the
     largest motion of any robot point between two checks along a segment. RRT-Connect gets
     `time_limit` seconds and, if given, `planner_range` (rad, its extension step; OMPL's
-    default is 0.2 × the space's diagonal). The query is left as it was.
+    default is 0.2 × the space's diagonal). `max_checks` also stops RRT-Connect after that
+    many collision queries in all: unlike the time limit, a budget gives the same outcome on a
+    loaded machine. The query is left as it was.
     """
     t0 = time.perf_counter()
     checker = SubspaceChecker(query, joint_names, allow_object=allow_object, tolerance=tolerance, max_step=resolution)
@@ -96,6 +100,8 @@ def plan_path(
         raise ValueError(f"seed: must be an integer in [0, {MAX_SEED}], not {seed!r}")
     if not (np.isfinite(time_limit) and time_limit > 0):
         raise ValueError(f"time_limit: must be a positive number of seconds, not {time_limit}")
+    if max_checks is not None and not (isinstance(max_checks, int | np.integer) and max_checks > 0):
+        raise ValueError(f"max_checks: must be a positive integer, not {max_checks!r}")
 
     def result(success: bool, waypoints: np.ndarray, reason: str, method: str) -> PathResult:
         waypoints = waypoints if len(waypoints) else np.empty((0, checker.dimension))
@@ -108,9 +114,16 @@ def plan_path(
                 return result(False, np.empty((0, checker.dimension)), f"{label} configuration is invalid: {problem}", "none")
         if checker.segment_valid(start, goal):
             return result(True, np.stack([start, goal]), "the straight segment is collision-free", "straight")
-        waypoints, status = _rrt_connect(checker, start, goal, int(seed), float(time_limit), planner_range)
+        deadline = t0 + float(time_limit)
+        budget = max_checks if max_checks is not None else np.inf
+
+        def stop() -> bool:
+            return checker.checks >= budget or time.perf_counter() >= deadline
+
+        waypoints, status = _rrt_connect(checker, start, goal, int(seed), stop, planner_range)
         if waypoints is None:
-            return result(False, np.empty((0, checker.dimension)), f"RRT-Connect found no path in {time_limit:g} s ({status})", "none")
+            limit = f"{max_checks} collision checks" if checker.checks >= budget else f"{time_limit:g} s"
+            return result(False, np.empty((0, checker.dimension)), f"RRT-Connect found no path within {limit} (OMPL status: {status})", "none")
         waypoints[0], waypoints[-1] = start, goal  # exact end points (OMPL copies them anyway)
         return result(True, waypoints, "RRT-Connect path (straight segment collides)", "rrtconnect")
     finally:
@@ -154,9 +167,10 @@ def _to_array(state: ob.State, n: int) -> np.ndarray:
 
 
 def _rrt_connect(
-    checker: SubspaceChecker, start: np.ndarray, goal: np.ndarray, seed: int, time_limit: float, planner_range: float | None
+    checker: SubspaceChecker, start: np.ndarray, goal: np.ndarray, seed: int, stop: Callable[[], bool], planner_range: float | None
 ) -> tuple[np.ndarray | None, str]:
-    """Run RRT-Connect; the waypoints (k, n) of an exact solution or None, and OMPL's status."""
+    """Run RRT-Connect until it connects or `stop()`; the waypoints (k, n) of an exact solution
+    or None, and OMPL's status."""
     n = checker.dimension
     seed_ompl(seed)  # before any OMPL object that owns an RNG exists
     space = ob.RealVectorStateSpace(n)
@@ -180,12 +194,13 @@ def _rrt_connect(
         planner.setRange(float(planner_range))
     setup.setPlanner(planner)
     setup.setup()
-    status = str(setup.solve(time_limit))
+    termination = ob.PlannerTerminationCondition(stop)
+    status = str(setup.solve(termination))
     waypoints = None
     if setup.haveExactSolutionPath():
         path = setup.getSolutionPath()
         waypoints = np.array([_to_array(path.getState(i), n) for i in range(path.getStateCount())])
         del path
     setup.clear()
-    del planner, validator, si, setup, s, g, bounds, space
+    del termination, planner, validator, si, setup, s, g, bounds, space
     return waypoints, status

@@ -32,7 +32,7 @@ def _point_at(waypoints: np.ndarray, cumulative: np.ndarray, s: float) -> tuple[
     return k, waypoints[k] + u * (waypoints[k + 1] - waypoints[k])
 
 
-def shortcut(checker: SubspaceChecker, waypoints: np.ndarray, *, attempts: int = 40, seed: int = 0) -> np.ndarray:
+def shortcut(checker: SubspaceChecker, waypoints: np.ndarray, *, attempts: int = 20, seed: int = 0) -> np.ndarray:
     """The path after `attempts` seeded random shortcut attempts and collinear-point removal.
 
     The end points are kept exactly; the same path, checker state and seed give the same result.
