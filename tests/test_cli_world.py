@@ -51,8 +51,6 @@ def test_scene_never_overwrites_without_force(tmp_path, capsys):
         (["cd", "--pose", "0.75", "-3", "0"], "leaves the table top"),
         (["cd", "--pose", "0.75", "nan", "0"], "finite"),
         (["cd", "--pose", "0.75", "abc", "0"], "is not a number"),
-        # the right hand hangs above the near edge at home: a 25 cm jug there would be inside it
-        (["water_jug", "--pose", "0.38", "-0.26", "0"], "inside the robot"),
         (["--mesh", "missing.stl", "--mass", "0.2", "--pose", "0.75", "-0.35", "0"], "missing.stl"),
     ],
 )
@@ -63,6 +61,21 @@ def test_scene_bad_input(tmp_path, capsys, args, message):
     assert message in err.lower() or message in err
     assert len(err.strip().splitlines()) == 1
     assert not out.exists()
+
+
+def test_scene_object_inside_the_robot(tmp_path, capsys):
+    """The right hand hangs 0.39 m above the near table edge at home: a 45 cm tall box under it is inside it."""
+    import trimesh
+
+    mesh_path = tmp_path / "tall.stl"
+    trimesh.creation.box((0.12, 0.12, 0.45)).export(mesh_path)
+    out = tmp_path / "scene.png"
+    code, _, err = _run(["scene", "--mesh", str(mesh_path), "--mass", "1", "--pose", "0.37", "-0.27", "0", "--out", str(out)], capsys)
+    assert code == 2 and "inside the robot" in err
+    assert not out.exists()
+    code, _, _ = _run(["scene", "--mesh", str(mesh_path), "--mass", "1", "--pose", "0.9", "-0.27", "0", "--out", str(out),
+                       "--width", "64", "--height", "48"], capsys)
+    assert code == 0
 
 
 def test_scene_bad_mass_and_units(tmp_path, capsys):

@@ -247,7 +247,7 @@ def test_boxed_in_goal_fails_within_the_time_limit(wall):
     query, names, start, _ = wall
     query.set_arm("right", start)  # the joints that do not move stay as in `start`
     goal = start.copy()
-    goal[0] += 0.6  # swings the hand to the other side of the wall (y ≈ −0.20)
+    goal[0] += 0.8  # swings the hand to the other side of the wall
     assert SubspaceChecker(query, names).why_invalid(goal) is None
     result = plan_path(query, names[:1], start[:1], goal[:1], time_limit=0.5)
     assert not result.success

@@ -397,6 +397,11 @@ def _prepare_hand(description: RobotDescription, side: str, kinematic_only: bool
     for texture in list(spec.textures):  # the hand file's green skybox: the scene has its own
         if texture.type == mujoco.mjtTexture.mjTEXTURE_SKYBOX:
             spec.delete(texture)
+    # The root goes exactly where the description's flange frame says: drop its pose in the
+    # hand file (the Shadow Hand's wrist sits 0.256 m along its forearm there).
+    root.pos = [0.0, 0.0, 0.0]
+    root.quat = [1.0, 0.0, 0.0, 0.0]
+    root.alt.type = mujoco.mjtOrientation.mjORIENTATION_QUAT
     if side != hand.model_side:
         mirror_subtree_x(spec, root)
     contype, conaffinity = HAND_BITS[side]
