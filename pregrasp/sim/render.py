@@ -25,8 +25,8 @@ class CameraView:
 
     lookat: tuple[float, float, float]
     distance: float = 1.3
-    azimuth: float = 50.0
-    elevation: float = -35.0
+    azimuth: float = 25.0
+    elevation: float = -42.0
 
     def to_mjv(self) -> mujoco.MjvCamera:
         camera = mujoco.MjvCamera()
@@ -38,12 +38,12 @@ class CameraView:
         return camera
 
 
-def view_of(points: Sequence[np.ndarray], margin: float = 0.45, azimuth: float = 50.0, elevation: float = -35.0) -> CameraView:
+def view_of(points: Sequence[np.ndarray], margin: float = 0.6, azimuth: float = 25.0, elevation: float = -42.0) -> CameraView:
     """A view that frames the given world points (e.g. the object and the palm)."""
     pts = np.asarray(points, dtype=float).reshape(-1, 3)
     centre = (pts.min(axis=0) + pts.max(axis=0)) / 2
     span = float(np.linalg.norm(pts.max(axis=0) - pts.min(axis=0)))
-    return CameraView(tuple(centre), distance=max(0.8, 1.4 * span + margin), azimuth=azimuth, elevation=elevation)
+    return CameraView(tuple(centre), distance=max(1.2, 1.6 * span + margin), azimuth=azimuth, elevation=elevation)
 
 
 @contextmanager
