@@ -8,6 +8,7 @@ import pytest
 from pregrasp.adapt.starting_poses import (
     ABSOLUTE_NEGATIVE,
     ABSOLUTE_POSITIVE,
+    BOTH,
     RELATIVE,
     StartingPoseTemplate,
     hand_rotation,
@@ -25,7 +26,7 @@ TEMPLATE = StartingPoseTemplate(
     example_dims=(0.20, 0.10, 0.03),
     roll_axis=(0.0, 0.0, -1.0),  # palm facing down
     yaw_axis=(-1.0, 0.0, 0.0),  # fingers toward -x
-    modes=("absolute", "relative", "absolute"),
+    modes=(BOTH, BOTH, BOTH),
 )
 SHOULDER = np.array([0.0, -0.25, 1.08])
 
@@ -39,16 +40,29 @@ def test_retarget_coordinate_by_hand():
         retarget_coordinate(0.0, 1.0, 1.0, "sideways")
 
 
-def test_27_positions_template_first():
+def test_27_positions_relative_first():
     positions = retargeted_positions(TEMPLATE, (0.3, 0.15, 0.045))
     assert len(positions) == 27
     assert len({modes for modes, _ in positions}) == 27
     modes, first = positions[0]
-    assert modes == (ABSOLUTE_POSITIVE, RELATIVE, ABSOLUTE_POSITIVE)
-    np.testing.assert_allclose(first, [0.15 - 0.04, -0.03, 0.0225 - 0.0], atol=1e-12)
+    assert modes == (RELATIVE, RELATIVE, RELATIVE)
+    np.testing.assert_allclose(first, [0.09, -0.03, 0.0225], atol=1e-12)
+    # x_s lies toward +x and +z, toward -y: those absolute sides come first
+    assert positions[1][0] == (RELATIVE, RELATIVE, ABSOLUTE_POSITIVE)
+    assert dict(positions)[(ABSOLUTE_POSITIVE, ABSOLUTE_NEGATIVE, ABSOLUTE_POSITIVE)] == pytest.approx([0.15 - 0.04, -0.075 + 0.03, 0.0225])
     # counts by number of absolute sides: 1 + 6 + 12 + 8
     counts = np.bincount([sum(m != RELATIVE for m in modes) for modes, _ in positions])
     assert counts.tolist() == [1, 6, 12, 8]
+
+
+def test_allowed_modes_set_the_count():
+    only_relative = StartingPoseTemplate((0.0, 0.0, 0.0), (0.0, 0.0, 0.05), (0.1, 0.1, 0.1), (0, 0, -1), (1, 0, 0),
+                                         modes=(("relative",), ("relative",), ("absolute",)))
+    assert len(retargeted_positions(only_relative, (0.2, 0.2, 0.2))) == 2
+    bad = StartingPoseTemplate((0.0, 0.0, 0.0), (0.0, 0.0, 0.05), (0.1, 0.1, 0.1), (0, 0, -1), (1, 0, 0),
+                               modes=(("sideways",), BOTH, BOTH))
+    with pytest.raises(ValueError, match="axis x"):
+        retargeted_positions(bad, (0.2, 0.2, 0.2))
 
 
 def test_same_size_object_reproduces_the_template():
@@ -84,7 +98,7 @@ def test_rotation_invariance(turn):
     a = starting_poses(TEMPLATE, dims, pose, 0.76, SHOULDER)
     b = starting_poses(TEMPLATE, dims, turned, 0.76, turned_shoulder)
     for pa, pb in zip(a, b):
-        for pose_a, pose_b in ((pa.contact, pb.contact), (pa.start, pb.start)):
+        for pose_a, pose_b in ((pa.nominal, pb.nominal), (pa.contact, pb.contact), (pa.start, pb.start)):
             expected = turn_about_z(pose_a, turn, centre)
             np.testing.assert_allclose(pose_b.pos, expected.pos, atol=1e-12)
             np.testing.assert_allclose(pose_b.rot, expected.rot, atol=1e-12)
@@ -110,10 +124,14 @@ def test_shoulder_aligned_frame_mirrors_for_the_other_shoulder():
         assert np.linalg.det(l.contact.rot) == pytest.approx(1.0)
 
 
-def test_offset_is_free_space_above_the_contact():
-    poses = starting_poses(TEMPLATE, (0.3, 0.15, 0.045), TablePose(0.7, -0.3, 0.0), 0.76, SHOULDER)
+def test_nominal_contact_and_start_poses_lie_along_the_offset():
+    poses = starting_poses(TEMPLATE, (0.3, 0.15, 0.045), TablePose(0.7, -0.3, 0.0), 0.76, SHOULDER, reach_in=0.01, clearance=0.06)
+    relative = poses[0]
+    # x_s retargeted relatively: (0.09, -0.03, 0.0225) in the aligned frame; the shoulder is at -x of the object
+    np.testing.assert_allclose(relative.nominal.pos, [0.7 - 0.09, -0.3 - 0.03, 0.76 + 0.0225 + 0.08], atol=1e-12)
     for p in poses:
-        np.testing.assert_allclose(p.start.pos - p.contact.pos, [0.0, 0.0, 0.08], atol=1e-12)
+        np.testing.assert_allclose(p.nominal.pos - p.contact.pos, [0.0, 0.0, 0.01], atol=1e-12)
+        np.testing.assert_allclose(p.start.pos - p.nominal.pos, [0.0, 0.0, 0.06], atol=1e-12)
 
 
 def test_hand_rotation():

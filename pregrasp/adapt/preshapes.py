@@ -59,6 +59,8 @@ class AdaptationConfig:
     new_pose_iterations: int = 3  # 2c: hand moves toward the fingertips' closest points
     new_pose_candidates: int = 3  # 2c: how many of the best rejected adaptations to retry
     merge_distance: float = 1e-3  # starting positions closer than this are one pose
+    reach_in: float = 0.01  # the palm moves this far into the object before the fingers adapt, m
+    clearance: float = 0.06  # the approach starts this far back in free space, m
 
 
 @dataclass(frozen=True)
@@ -68,6 +70,7 @@ class AdaptedPreshape:
     name: str
     side: str
     modes: tuple[str, str, str]
+    nominal_pose: Pose  # palm at x_s + f
     contact_pose: Pose  # palm pose touching the object
     start_pose: Pose  # palm pose in free space before the approach
     arm_q: tuple[float, ...]  # IK joints (arm + wrist) at the contact pose
@@ -192,7 +195,8 @@ class PreshapeAdapter:
             adaptation.n_contacts, preshape.region_size, ok, arm_q[:arm_joints], self._arm_limits[preshape.side], self.config.weights
         )
         return AdaptedPreshape(
-            name=preshape.name, side=preshape.side, modes=pose.modes, contact_pose=pose.contact, start_pose=pose.start,
+            name=preshape.name, side=preshape.side, modes=pose.modes, nominal_pose=pose.nominal,
+            contact_pose=pose.contact, start_pose=pose.start,
             arm_q=tuple(float(v) for v in arm_q), start_arm_q=tuple(float(v) for v in start_q),
             hand_q=dict(adaptation.joint_values), template_hand_q=dict(template), contacts=adaptation.contacts,
             score=score, constraints_ok=ok, new_start=new_start,
@@ -207,7 +211,8 @@ class PreshapeAdapter:
         centre_z = self.scene.table.top_z + float(obj.extents[2]) / 2
         shoulder = self.query.shoulder_position(side)
         template = self.hand_template(preshape)
-        poses = starting_poses(preshape.template, obj.extents, object_pose, centre_z, shoulder)
+        poses = starting_poses(preshape.template, obj.extents, object_pose, centre_z, shoulder,
+                               reach_in=self.config.reach_in, clearance=self.config.clearance)
         seen: list[np.ndarray] = []
         results = []
         for pose in poses:
@@ -252,9 +257,8 @@ class PreshapeAdapter:
             if not free:
                 break
             shift = np.mean([np.asarray(c.object_point) - np.asarray(c.finger_point) for c in free], axis=0)
-            contact = Pose(current.contact_pose.pos + shift, current.contact_pose.rot)
-            start = Pose(current.start_pose.pos + shift, current.start_pose.rot)
-            candidate = self._adapt_at(preshape, StartingPose(current.modes, contact, start), template, counts, new_start=True)
+            moved = [Pose(p.pos + shift, p.rot) for p in (current.nominal_pose, current.contact_pose, current.start_pose)]
+            candidate = self._adapt_at(preshape, StartingPose(current.modes, *moved), template, counts, new_start=True)
             if candidate is None:
                 break
             current = candidate

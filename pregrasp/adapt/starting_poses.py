@@ -1,10 +1,11 @@
 """Preshape starting poses (paper §4.3, Fig. 3): retargeting a template hand pose to a new object.
 
 A preshape stores, in the *shoulder-aligned* frame of its example object, the tuple
-(x_s, f, d, r, w) of eq. (4): the surface position x_s where the palm meets the object, the
-free-space offset f of the starting pose from it, the example's bounding-box dimensions d, and
-the hand orientation as a roll axis r (the palm normal, pointing out of the palm) and a yaw axis
-w (from the wrist toward the fingers).
+(x_s, f, d, r, w) of eq. (4): the surface position x_s (the centroid of the intended contacts),
+the free-space offset f of the palm from it (the palm is at x_s + f with the hand in its
+template configuration c), the example's bounding-box dimensions d, and the hand orientation as
+a roll axis r (the palm normal, pointing out of the palm) and a yaw axis w (from the wrist
+toward the fingers).
 
 Shoulder-aligned frame A: the object frame (origin at the bounding-box centre, z up) with its x
 and y axes negated where needed so that the acting shoulder has positive coordinates
@@ -16,8 +17,14 @@ either side of the object.
 Retargeting (Fig. 3b): each of the three coordinates of x_s keeps either its *relative* position
 (x_k / d_k · D_k: scales with the object) or its *absolute* distance to the positive or the
 negative side (D_k/2 − (d_k/2 − x_k) or −D_k/2 + (x_k + d_k/2): does not scale), D being the new
-object's dimensions. All 3 × 3 × 3 = 27 combinations (1 all relative + 6 one absolute + 12 two
-absolute + 8 three absolute) are starting positions; the template's own choice comes first.
+object's dimensions. Each side allows relative, absolute or both; with both on every side the
+3 × 3 × 3 = 27 combinations (1 all relative + 6 one absolute + 12 two absolute + 8 three
+absolute) are the starting positions.
+
+Each starting position gives three palm poses along the offset direction f̂: the nominal pose
+x_s + f, the *contact* pose moved `reach_in` toward the object (the hand "reaches into the
+object" before the fingers are adapted, §4.4) and the *start* pose `clearance` back in free
+space, where the approach begins.
 """
 
 from __future__ import annotations
@@ -33,42 +40,47 @@ from pregrasp.world.scene import TablePose, yaw_rotation
 
 RELATIVE, ABSOLUTE_POSITIVE, ABSOLUTE_NEGATIVE = "relative", "absolute+", "absolute-"
 MODES = (RELATIVE, ABSOLUTE_POSITIVE, ABSOLUTE_NEGATIVE)
+BOTH = ("relative", "absolute")
 
 
 @dataclass(frozen=True)
 class StartingPoseTemplate:
-    """The tuple (x_s, f, d, r, w) of eq. (4) with the template's retargeting mode per axis.
+    """The tuple (x_s, f, d, r, w) of eq. (4) with the retargeting modes each side allows.
 
-    `modes[k]` is "relative" or "absolute"; for "absolute" the side (positive or negative) is
-    the one x_s[k] is nearer to in the example.
+    `modes[k]` lists "relative" and/or "absolute" for axis k; "absolute" stands for both the
+    distance to the positive and to the negative side.
     """
 
     surface_position: tuple[float, float, float]  # x_s, m, shoulder-aligned example frame
-    offset: tuple[float, float, float]  # f, m
+    offset: tuple[float, float, float]  # f, m: palm position relative to x_s
     example_dims: tuple[float, float, float]  # d, m
     roll_axis: tuple[float, float, float]  # r: palm normal (out of the palm)
     yaw_axis: tuple[float, float, float]  # w: wrist -> fingers
-    modes: tuple[str, str, str] = (RELATIVE, RELATIVE, RELATIVE)
+    modes: tuple[tuple[str, ...], tuple[str, ...], tuple[str, ...]] = (BOTH, BOTH, BOTH)
 
-    def preferred_modes(self) -> tuple[str, str, str]:
-        out = []
-        for k, mode in enumerate(self.modes):
-            if mode == RELATIVE:
-                out.append(RELATIVE)
-            else:
-                out.append(ABSOLUTE_POSITIVE if self.surface_position[k] >= 0 else ABSOLUTE_NEGATIVE)
-        return tuple(out)  # type: ignore[return-value]
+    def axis_modes(self, axis: int) -> tuple[str, ...]:
+        """The concrete modes of one axis: relative, absolute+ (the side x_s is nearer first), absolute-."""
+        allowed = self.modes[axis]
+        unknown = set(allowed) - set(BOTH)
+        if unknown or not allowed:
+            raise ValueError(f"axis {'xyz'[axis]}: retargeting modes must be among {BOTH}, not {allowed}")
+        out = [RELATIVE] if RELATIVE in allowed else []
+        if "absolute" in allowed:
+            near_positive = self.surface_position[axis] >= 0
+            out += [ABSOLUTE_POSITIVE, ABSOLUTE_NEGATIVE] if near_positive else [ABSOLUTE_NEGATIVE, ABSOLUTE_POSITIVE]
+        return tuple(out)
 
 
 @dataclass(frozen=True)
 class StartingPose:
     """One retargeted starting pose of a preshape, in the world frame.
 
-    `contact` is the palm pose at the surface position (the hand "reaches into the object",
-    §4.4); `start` is the free-space pose `offset` away from it, where the approach begins.
+    `nominal` is the palm at x_s + f, `contact` the palm moved into the object (§4.4) and
+    `start` the free-space pose where the approach begins (module docstring).
     """
 
     modes: tuple[str, str, str]
+    nominal: Pose
     contact: Pose
     start: Pose
 
@@ -92,9 +104,9 @@ def retarget_coordinate(x: float, d: float, new_d: float, mode: str) -> float:
 
 
 def retargeted_positions(template: StartingPoseTemplate, new_dims: Sequence[float]) -> list[tuple[tuple[str, str, str], np.ndarray]]:
-    """The 27 retargeted surface positions (shoulder-aligned frame), the template's modes first."""
-    preferred = template.preferred_modes()
-    combos = [preferred] + [c for c in itertools.product(MODES, repeat=3) if c != preferred]
+    """The retargeted surface positions (shoulder-aligned frame): every combination of the
+    modes each axis allows, relative ones first."""
+    combos = list(itertools.product(*(template.axis_modes(k) for k in range(3))))
     out = []
     for combo in combos:
         pos = np.array(
@@ -132,17 +144,30 @@ def starting_poses(
     object_pose: TablePose,
     centre_height: float,
     shoulder_world: np.ndarray,
+    reach_in: float = 0.01,
+    clearance: float = 0.06,
 ) -> list[StartingPose]:
-    """The 27 starting poses of a preshape for an object of `new_dims` at `object_pose`."""
+    """The starting poses of a preshape for an object of `new_dims` at `object_pose` (27 when
+    every side allows both modes)."""
     signs = shoulder_signs(shoulder_world, object_pose)
     frame = object_frame(object_pose, centre_height)
     rot = hand_rotation(signs * np.asarray(template.roll_axis), signs * np.asarray(template.yaw_axis))
     world_rot = frame.rot @ rot
     offset = frame.rot @ (signs * np.asarray(template.offset, dtype=float))
+    norm = float(np.linalg.norm(offset))
+    # the palm reaches in against the offset; without an offset, along the palm normal
+    direction = offset / norm if norm > 1e-9 else world_rot[:, 1]
     poses = []
     for modes, position in retargeted_positions(template, new_dims):
-        contact = frame.pos + frame.rot @ (signs * position)
-        poses.append(StartingPose(modes=modes, contact=Pose(contact, world_rot), start=Pose(contact + offset, world_rot)))
+        nominal = frame.pos + frame.rot @ (signs * position) + offset
+        poses.append(
+            StartingPose(
+                modes=modes,
+                nominal=Pose(nominal, world_rot),
+                contact=Pose(nominal - reach_in * direction, world_rot),
+                start=Pose(nominal + clearance * direction, world_rot),
+            )
+        )
     return poses
 
 
