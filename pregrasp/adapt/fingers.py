@@ -57,11 +57,7 @@ def _approach_step(
     tolerance: float, damping: float, max_step: float,
 ) -> np.ndarray:
     """Damped least-squares step of the chain's independent joints moving the pad point onto the object."""
-    jac = query.point_jacobian(chain.distal_body, on_finger, chain.dofs)
-    jac_free = jac[:, chain.free].copy()
-    free_index = {int(i): k for k, i in enumerate(chain.free)}
-    for follower, leader, ratio in chain.couplings:
-        jac_free[:, free_index[leader]] += ratio * jac[:, follower]
+    jac_free = chain.fold_jacobian(query.point_jacobian(chain.distal_body, on_finger, chain.dofs))
     # aim at the middle of the tolerance band so that the step ends in contact
     delta_x = (on_object - on_finger) * (dist - 0.5 * tolerance) / max(dist, 1e-9)
     gram = jac_free @ jac_free.T + damping**2 * np.eye(3)

@@ -30,7 +30,7 @@ import numpy as np
 from pregrasp.adapt.fingers import FingerAdaptation, FingerContact, adapt_fingers
 from pregrasp.adapt.rating import PreshapeScore, PreshapeWeights, finger_force_capacity, preshape_score, pushing_force_needed
 from pregrasp.adapt.starting_poses import StartingPose, StartingPoseTemplate, starting_poses
-from pregrasp.world.kinematics import FingerChain, Pose, SceneQuery, arm_ik, finger_chains
+from pregrasp.world.kinematics import Pose, SceneQuery, arm_ik, finger_chains
 from pregrasp.world.scene import Scene, TablePose
 
 HAND_FRICTION = 1.0  # hand–object friction (the Shadow Hand model's geoms, DESIGN.md)
@@ -115,20 +115,6 @@ class PreshapeAdapter:
         self._arm_limits = {side: m.jnt_range[[m.joint(j).id for j in self.robot.arm_joints(side)]] for side in self.robot.sides}
         self._hand_geoms = {side: self.query.hand_geoms(side) for side in self.robot.sides}
         self._finger_geoms = {side: frozenset(g for c in self._chains[side] for g in c.geoms) for side in self.robot.sides}
-        self._torque_limits = {
-            side: {c.name: self._chain_torque_limits(c) for c in self._chains[side]} for side in self.robot.sides
-        }
-
-    def _chain_torque_limits(self, chain: FingerChain) -> np.ndarray:
-        """Torque limit of each independent joint of a chain (its actuator's force range; followers
-        are driven through their leader's actuator)."""
-        m = self.scene.model
-        limits = []
-        for i in chain.free:
-            joint = m.joint(chain.joints[i]).id
-            acts = [a for a in range(m.nu) if m.actuator_trnid[a, 0] == joint and m.actuator_trntype[a] == 0]
-            limits.append(float(m.actuator_forcerange[acts[0], 1]) if acts else np.inf)
-        return np.array(limits)
 
     # ---------------------------------------------------------------------------------------
     def hand_template(self, preshape: PreshapeInput) -> dict[str, float]:
@@ -180,11 +166,11 @@ class PreshapeAdapter:
             if np.linalg.norm(normal) < 1e-9:  # touching exactly: push along the pad's outward side
                 normal = np.asarray(contact.object_point) - self.query.data.xpos[chain.distal_body]
             normal = normal / np.linalg.norm(normal)
-            jac = self.query.point_jacobian(chain.distal_body, np.asarray(contact.finger_point), chain.dofs)[:, chain.free]
+            jac = chain.fold_jacobian(self.query.point_jacobian(chain.distal_body, np.asarray(contact.finger_point), chain.dofs))
             jacobians.append(jac)
             directions.append(normal)
             # a pad pressing down pushes sideways through friction: weight the vertical part by μ_hand
-            torques.append(self._torque_limits[side][chain.name] * (np.linalg.norm(normal[:2]) + HAND_FRICTION * abs(normal[2])))
+            torques.append(chain.torque_limits * (np.linalg.norm(normal[:2]) + HAND_FRICTION * abs(normal[2])))
         return finger_force_capacity(jacobians, directions, torques) >= needed
 
     def _rate(self, preshape: PreshapeInput, pose: StartingPose, arm_q: np.ndarray, start_q: np.ndarray,

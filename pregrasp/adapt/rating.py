@@ -109,17 +109,20 @@ def pushing_force_needed(mass: float, table_friction: float) -> float:
     return table_friction * mass * GRAVITY
 
 
-def finger_force_capacity(jacobians: list[np.ndarray], directions: list[np.ndarray], torque_limits: list[np.ndarray]) -> float:
-    """Largest total force (N) the touching fingers can exert along their push directions.
+def finger_force_limit(jacobian: np.ndarray, direction: np.ndarray, torque_limits: np.ndarray) -> float:
+    """Largest force (N) a finger pad can exert along `direction`.
 
-    For finger i with pad Jacobian J_i (3 × k), unit push direction u_i and joint torque limits
-    τ_i, a force f u_i needs joint torques f Jᵢᵀu_i, so f ≤ min_j τ_ij / |(Jᵢᵀu_i)_j|. A push
-    that loads no finger joint (straight along the finger) is carried by the arm: unbounded here.
+    With pad Jacobian J (3 × k), unit direction u and joint torque limits τ, a force f u needs
+    joint torques f Jᵀu, so f ≤ min_j τ_j / |(Jᵀu)_j|. A push that loads no finger joint
+    (straight along the finger) is carried by the arm: unbounded here.
     """
-    total = 0.0
-    for jac, u, tau in zip(jacobians, directions, torque_limits):
-        lever = np.abs(jac.T @ (u / np.linalg.norm(u)))
-        with np.errstate(divide="ignore"):
-            per_joint = np.where(lever > 1e-9, tau / np.maximum(lever, 1e-12), np.inf)
-        total += float(np.min(per_joint))
-    return total
+    lever = np.abs(jacobian.T @ (direction / np.linalg.norm(direction)))
+    with np.errstate(divide="ignore"):
+        per_joint = np.where(lever > 1e-9, torque_limits / np.maximum(lever, 1e-12), np.inf)
+    return float(np.min(per_joint))
+
+
+def finger_force_capacity(jacobians: list[np.ndarray], directions: list[np.ndarray], torque_limits: list[np.ndarray]) -> float:
+    """Largest total force (N) the touching fingers can exert along their push directions:
+    Σ_i `finger_force_limit` of each finger."""
+    return float(sum(finger_force_limit(j, u, t) for j, u, t in zip(jacobians, directions, torque_limits)))

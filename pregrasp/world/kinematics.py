@@ -234,6 +234,7 @@ class FingerChain:
     distal_body: int
     couplings: tuple[tuple[int, int, float], ...]
     geoms: tuple[int, ...] = ()  # collision geoms of the chain's links
+    torque_limits: np.ndarray | None = None  # of the independent joints (their servos' force range), N m
 
     @functools.cached_property
     def free(self) -> np.ndarray:
@@ -253,6 +254,14 @@ class FingerChain:
     def free_limit_array(self) -> np.ndarray:
         return self.free_limits()
 
+    def fold_jacobian(self, jac: np.ndarray) -> np.ndarray:
+        """A (3, n) Jacobian over all chain joints as (3, k) over the independent ones (followers folded in)."""
+        folded = jac[:, self.free].copy()
+        index = {int(i): k for k, i in enumerate(self.free)}
+        for follower, leader, ratio in self.couplings:
+            folded[:, index[leader]] += ratio * jac[:, follower]
+        return folded
+
     def free_limits(self) -> np.ndarray:
         """Limits of the independent joints, narrowed so that their followers stay in range."""
         lim = self.limits.copy()
@@ -262,8 +271,9 @@ class FingerChain:
         return lim[self.free]
 
 
+@functools.lru_cache(maxsize=32)
 def finger_chains(scene: Scene, side: str) -> tuple[FingerChain, ...]:
-    """The finger chains of one hand, with the tendon couplings the model declares."""
+    """The finger chains of one hand, with the tendon couplings the model declares (cached per scene)."""
     m = scene.model
     robot = scene.robot
     chains = []
@@ -284,12 +294,19 @@ def finger_chains(scene: Scene, side: str) -> tuple[FingerChain, ...]:
         geom = m.geom(robot.distal_geoms(side)[finger]).id
         bodies = {int(m.jnt_bodyid[j]) for j in ids}
         link_geoms = tuple(g for g in range(m.ngeom) if m.geom_bodyid[g] in bodies and (m.geom_contype[g] or m.geom_conaffinity[g]))
+        followers = {f for f, _, _ in couplings}
+        torques = []
+        for i, joint in enumerate(ids):
+            if i in followers:
+                continue  # driven through its leader's servo
+            servos = [a for a in range(m.nu) if m.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT and m.actuator_trnid[a, 0] == joint]
+            torques.append(float(m.actuator_forcerange[servos[0], 1]) if servos else np.inf)
         chains.append(
             FingerChain(
                 side=side, name=finger, joints=names,
                 qpos=np.array([m.jnt_qposadr[j] for j in ids]), dofs=np.array([m.jnt_dofadr[j] for j in ids]),
                 limits=m.jnt_range[ids].copy(), distal_geom=geom, distal_body=int(m.geom_bodyid[geom]),
-                couplings=tuple(couplings), geoms=link_geoms,
+                couplings=tuple(couplings), geoms=link_geoms, torque_limits=np.array(torques),
             )
         )
     return tuple(chains)

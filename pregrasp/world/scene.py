@@ -151,7 +151,7 @@ def build_scene_spec(robot: Robot, obj: ObjectModel | None, table: Table) -> muj
     return spec
 
 
-@dataclass
+@dataclass(eq=False)
 class Scene:
     """A compiled scene and the indices the planner needs; one per (robot, object, table).
 
