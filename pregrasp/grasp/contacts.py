@@ -1,6 +1,6 @@
 """Grasp contacts from the real finger and object geometry, and whether they hold the object.
 
-Contacts are the hand's distal pads and palm geoms within `tolerance` of the object; each
+Contacts are the hand's finger links and palm geoms within `tolerance` of the object; each
 contact's point is the nearest point on the object and its normal the object's outward face
 normal there (from the mesh), negated to point into the object. Quality is the Ferrari–Canny
 epsilon (`pregrasp.grasp.quality`) about the object's centre of mass, torques divided by the
@@ -55,38 +55,35 @@ def _surface_normals(query: SceneQuery, points_world: np.ndarray) -> np.ndarray:
     return np.asarray(obj.mesh.face_normals)[faces] @ rot.T
 
 
-def pad_force_limit(query: SceneQuery, chain: FingerChain, point: np.ndarray, direction: np.ndarray) -> float:
-    """Largest force (N) a finger pad can exert at `point` along `direction` (its servos' torques)."""
-    jac = chain.fold_jacobian(query.point_jacobian(chain.distal_body, point, chain.dofs))
+def link_force_limit(query: SceneQuery, chain: FingerChain, body: int, point: np.ndarray, direction: np.ndarray) -> float:
+    """Largest force (N) a finger link can exert at `point` along `direction` (its servos' torques)."""
+    jac = chain.fold_jacobian(query.point_jacobian(body, point, chain.dofs))
     return finger_force_limit(jac, direction, chain.torque_limits)
 
 
 def grasp_contacts(query: SceneQuery, sides: Sequence[str], tolerance: float = 2e-3) -> tuple[GraspContact, ...]:
-    """The hand–object contacts at the current state (see the module docstring)."""
-    found: list[tuple[str, str, np.ndarray, float]] = []
-    chains = {(side, c.name): c for side in sides for c in finger_chains(query.scene, side)}
-    finger_points: dict[int, np.ndarray] = {}
+    """The hand–object contacts at the current state: every finger link and palm geom within
+    `tolerance` of the object (see the module docstring)."""
+    model = query.model
+    found: list[tuple[str, str, int, np.ndarray, np.ndarray, float, FingerChain | None]] = []
     for side in sides:
-        for tip in query.fingertip_distances(side):
-            if tip.distance <= tolerance and np.all(np.isfinite(tip.object_point)):
-                finger_points[len(found)] = tip.finger_point
-                found.append((side, tip.finger, tip.object_point, tip.distance))
-        pads = query.hand_geoms(side, query.scene.robot.finger_names())
-        palm_body = query.model.body(query.scene.robot.palm_body(side)).id
-        for geom in query.hand_geoms(side) - pads:
-            if query.model.geom_bodyid[geom] != palm_body:
-                continue
-            dist, _, on_object = query.geom_distance(geom)
+        chain_of = {g: c for c in finger_chains(query.scene, side) for g in c.geoms}
+        palm_body = model.body(query.scene.robot.palm_body(side)).id
+        for geom in sorted(query.hand_geoms(side)):
+            chain = chain_of.get(geom)
+            if chain is None and model.geom_bodyid[geom] != palm_body:
+                continue  # wrist and other non-contact parts
+            dist, on_hand, on_object = query.geom_distance(geom)
             if dist <= tolerance and np.all(np.isfinite(on_object)):
-                found.append((side, "palm", on_object, dist))
+                part = chain.name if chain is not None else "palm"
+                found.append((side, part, int(model.geom_bodyid[geom]), on_hand, on_object, dist, chain))
     if not found:
         return ()
-    points = np.array([f[2] for f in found])
-    normals = -_surface_normals(query, points)
+    normals = -_surface_normals(query, np.array([f[4] for f in found]))
     contacts = []
-    for i, ((side, part, point, dist), normal) in enumerate(zip(found, normals)):
-        limit = PALM_FORCE_LIMIT if part == "palm" else pad_force_limit(query, chains[(side, part)], finger_points[i], normal)
-        contacts.append(GraspContact(side=side, part=part, point=tuple(map(float, point)), normal=tuple(map(float, normal)),
+    for (side, part, body, on_hand, on_object, dist, chain), normal in zip(found, normals):
+        limit = PALM_FORCE_LIMIT if chain is None else link_force_limit(query, chain, body, on_hand, normal)
+        contacts.append(GraspContact(side=side, part=part, point=tuple(map(float, on_object)), normal=tuple(map(float, normal)),
                                      distance=float(dist), force_limit=float(limit)))
     return tuple(contacts)
 

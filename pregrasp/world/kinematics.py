@@ -332,6 +332,7 @@ class SceneQuery:
         self._body_geoms = frozenset(g for g in range(m.ngeom) if m.geom(g).name in ("torso", "head"))
         self._object_geoms = tuple(sorted(scene.object_geoms))
         self._object_geom_array = np.array(self._object_geoms, dtype=int)
+        self._hand_geom_sets = {side: self.hand_geoms(side) for side in robot.sides}
         self._fromto = np.zeros(6)
 
     # -- state
@@ -458,6 +459,10 @@ class SceneQuery:
             other = g2 if robot1 else g1
             mine = g1 if robot1 else g2
             if robot1 and robot2:
+                if self._same_hand(g1, g2):
+                    # finger–finger contacts inside one hand: the hand model's own pairs keep its
+                    # fingers apart in physics; they are not collisions for planning
+                    continue
                 kind = "robot-robot"
             elif other in objects:
                 if mine in allow_object:
@@ -471,6 +476,12 @@ class SceneQuery:
             if first_only:
                 break
         return found
+
+    def _same_hand(self, g1: int, g2: int) -> bool:
+        side = self.scene.robot_geom_side.get(g1)
+        if side is None or side != self.scene.robot_geom_side.get(g2):
+            return False
+        return g1 in self._hand_geom_sets[side] and g2 in self._hand_geom_sets[side]
 
     def _geom_label(self, geom: int) -> str:
         """A geom's name, or `body#index` for the unnamed geoms of the arm model."""

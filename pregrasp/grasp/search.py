@@ -1,0 +1,319 @@
+"""Final grasp search (paper §4.6, §5.4): adapt template grasps to the object where it lies.
+
+A grasp template gives, per hand, a hand configuration c_g and the object side the hand comes
+from. Candidate palm poses are sampled around the object on that side (positions on a grid over
+the side, palm stand-offs, and hand orientations: the palm normal tilted from facing the side
+toward facing down, and turned about itself), ordered so that the most natural ones — fingers
+pointing away from the shoulder — come first. For each candidate:
+
+1. the arm IK must reach the palm pose and the approach pose `clearance` back along the palm
+   normal, with the arm, palm and (at the approach) the whole hand free of collisions;
+2. the fingers start from an opened copy of c_g (flexion scaled by `open_fraction`) and close
+   along the template's direction until they touch (`pregrasp.grasp.closing`);
+3. the grasp is stable when the Ferrari–Canny epsilon of the contacts (real finger and object
+   geometry, `pregrasp.grasp.contacts`) exceeds `min_epsilon` and the contact forces can carry
+   the object's weight, with nothing but the hand's contacts touching the object.
+
+When a pass over the samples finds no stable grasp, the sampling is refined (twice as many
+positions and angles) up to `refinements` times (§5.4: "denser sampling").
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from pregrasp.grasp.closing import close_fingers
+from pregrasp.grasp.contacts import GraspContact, carries_weight, grasp_contacts, grasp_epsilon
+from pregrasp.world.kinematics import Pose, SceneQuery, arm_ik, finger_chains
+from pregrasp.world.scene import TablePose, yaw_rotation
+
+SIDE_NORMALS = {  # outward normals of the object's sides, in the world frame at the final pose
+    "near": np.array([-1.0, 0.0, 0.0]),
+    "far": np.array([1.0, 0.0, 0.0]),
+    "left": np.array([0.0, 1.0, 0.0]),
+    "right": np.array([0.0, -1.0, 0.0]),
+    "top": np.array([0.0, 0.0, 1.0]),
+    "bottom": np.array([0.0, 0.0, -1.0]),
+}
+
+
+@dataclass(frozen=True)
+class GraspTemplate:
+    """What the search needs of a grasp type: hands, configuration and approach side per hand."""
+
+    name: str
+    hands: tuple[str, ...]
+    configurations: Mapping[str, Mapping[str, float]]  # hand -> hand-local joint values c_g
+    approach: Mapping[str, str]  # hand -> object side ("top", "near", ..., "lateral")
+    hand_friction: float = 1.0
+
+
+@dataclass(frozen=True)
+class GraspSearchConfig:
+    min_epsilon: float = 0.01
+    contact_tolerance: float = 2e-3
+    clearance: float = 0.06
+    open_fraction: float = 0.3
+    standoffs: tuple[float, ...] = (0.035, 0.06)
+    tilts_deg: tuple[float, ...] = (0.0, 45.0, 90.0)
+    turns: int = 8
+    grid: int = 3
+    refinements: int = 1
+    reach_radius: float = 1.10
+    max_candidates: int = 400
+    time_limit_s: float = 2.0
+
+
+@dataclass(frozen=True)
+class HandGrasp:
+    side: str
+    palm_pose: Pose
+    approach_pose: Pose
+    arm_q: tuple[float, ...]
+    approach_arm_q: tuple[float, ...]
+    open_hand_q: Mapping[str, float]
+    hand_q: Mapping[str, float]
+
+
+@dataclass(frozen=True)
+class GraspResult:
+    """A stable grasp found (or why none was), with the search statistics."""
+
+    success: bool
+    grasp_type: str
+    hands: tuple[HandGrasp, ...]
+    contacts: tuple[GraspContact, ...]
+    epsilon: float
+    candidates: int
+    reason: str
+    elapsed_s: float
+
+
+def _orthonormal(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    helper = np.array([0.0, 0.0, 1.0]) if abs(a[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
+    e1 = helper - np.dot(helper, a) * a
+    e1 /= np.linalg.norm(e1)
+    return e1, np.cross(a, e1)
+
+
+def palm_rotation(normal: np.ndarray, finger_direction: np.ndarray) -> np.ndarray:
+    """Palm frame with palm normal r = `normal` (y = −r) and fingers along z = `finger_direction`."""
+    y = -normal / np.linalg.norm(normal)
+    z = finger_direction - np.dot(finger_direction, y) * y
+    z /= np.linalg.norm(z)
+    return np.column_stack([np.cross(y, z), y, z])
+
+
+class GraspSearch:
+    """Grasp search on one scene; IK solvers, finger chains and the query are built once."""
+
+    def __init__(self, query: SceneQuery, config: GraspSearchConfig = GraspSearchConfig()):
+        self.query = query
+        self.scene = query.scene
+        self.config = config
+        self.robot = self.scene.robot
+        self._chains = {s: finger_chains(self.scene, s) for s in self.robot.sides}
+        self._ik = {s: arm_ik(self.robot, s) for s in self.robot.sides}
+        self._finger_geoms = {s: frozenset(g for c in self._chains[s] for g in c.geoms) for s in self.robot.sides}
+        self._hand_geoms = {s: query.hand_geoms(s) for s in self.robot.sides}
+        self.rejections: dict[str, int] = {}
+
+    def _reject(self, why: str) -> None:
+        self.rejections[why] = self.rejections.get(why, 0) + 1
+
+    # -- candidate palm poses ---------------------------------------------------------------
+    def _side_normals(self, approach: str, object_pose: TablePose) -> list[np.ndarray]:
+        if approach == "lateral":
+            rot = yaw_rotation(object_pose.yaw)
+            return [rot @ np.array([math.cos(a), math.sin(a), 0.0]) for a in np.linspace(0, 2 * math.pi, 8, endpoint=False)]
+        if approach in ("near", "far", "left", "right"):
+            return [SIDE_NORMALS[approach]]
+        return [SIDE_NORMALS[approach]]
+
+    def candidates(self, side: str, approach: str, object_pose: TablePose, density: int) -> list[Pose]:
+        """Palm poses around the object on the `approach` side, most natural first."""
+        cfg = self.config
+        obj = self.scene.object
+        ext = np.asarray(obj.extents, dtype=float)
+        rot = yaw_rotation(object_pose.yaw)
+        centre = np.array([object_pose.x, object_pose.y, self.scene.table.top_z + ext[2] / 2])
+        shoulder = self.query.shoulder_position(side)
+        reach_dir = centre - shoulder
+        reach_dir[2] = 0.0
+        reach_dir /= max(np.linalg.norm(reach_dir), 1e-9)
+        grid = cfg.grid * density
+        turns = cfg.turns * density
+        poses: list[tuple[float, Pose]] = []
+        for n in self._side_normals(approach, object_pose):
+            e1, e2 = _orthonormal(n)
+            # distance from the centre to the side along n (support of the box in direction n)
+            local_n = rot.T @ n
+            depth = float(np.abs(local_n) @ (ext / 2))
+            span1 = float(np.abs(rot.T @ e1) @ (ext / 2))
+            span2 = float(np.abs(rot.T @ e2) @ (ext / 2))
+            offsets = np.linspace(-0.5, 0.5, grid) if grid > 1 else np.zeros(1)
+            for tilt in cfg.tilts_deg:
+                t = math.radians(tilt)
+                # palm normal from facing the side (−n) toward facing down (−z)
+                down = np.array([0.0, 0.0, -1.0])
+                r = -n * math.cos(t) + down * math.sin(t) if abs(n[2]) < 0.5 else -n
+                r /= np.linalg.norm(r)
+                if abs(n[2]) >= 0.5 and tilt > 0:
+                    continue  # top/bottom: no tilt
+                f1, f2 = _orthonormal(r)
+                for a in np.linspace(0, 2 * math.pi, turns, endpoint=False):
+                    w = math.cos(a) * f1 + math.sin(a) * f2
+                    palm_rot = palm_rotation(r, w)
+                    natural = float(np.dot(w, reach_dir)) + 0.3 * float(-w[2])
+                    for standoff in cfg.standoffs:
+                        for o1 in offsets:
+                            for o2 in offsets:
+                                surface = centre + depth * n + o1 * span1 * e1 + o2 * span2 * e2
+                                palm = surface - r * standoff
+                                if palm[2] < self.scene.table.top_z + 0.01 and not self._beyond_table_edge(palm):
+                                    continue  # the palm would be inside the table
+                                poses.append((-natural + 0.01 * (abs(o1) + abs(o2)), Pose(palm, palm_rot)))
+        poses.sort(key=lambda item: item[0])
+        return [p for _, p in poses]
+
+    def _beyond_table_edge(self, point: np.ndarray) -> bool:
+        return not bool(self.scene.table.contains(point[:2])[0])
+
+    # -- evaluation -----------------------------------------------------------------------------
+    def _open_hand(self, side: str, template: GraspTemplate) -> tuple[dict[str, float], dict[str, float]]:
+        closed = {j: 0.0 for j in self.robot.finger_joints(side)}
+        for local, value in template.configurations[side].items():
+            closed[self.robot.hand_joint(side, local)] = float(value)
+        opened = {}
+        for joint, value in closed.items():
+            local = self.robot.hand_local_name(side, joint)
+            flexion = local[-2:] in ("J2", "J1", "J0") and not local.startswith("TH")
+            opened[joint] = value * self.config.open_fraction if flexion else value
+        return opened, closed
+
+    def _set_hand(self, side: str, values: Mapping[str, float]) -> None:
+        for chain in self._chains[side]:
+            q = np.array([values.get(j, 0.0) for j in chain.joints])
+            self.query.set_qpos(chain.qpos, chain.expand(q[chain.free]), forward=False)
+        self.query.forward()
+
+    def _place_hand(self, side: str, palm: Pose, opened: Mapping[str, float]) -> tuple[np.ndarray, np.ndarray, Pose] | None:
+        cfg = self.config
+        if np.linalg.norm(palm.pos - self.query.shoulder_position(side)) > cfg.reach_radius:
+            self._reject("out of reach")
+            return None
+        ik = self._ik[side]
+        self._set_hand(side, opened)
+
+        def free_at_palm(q: np.ndarray) -> bool:
+            # the opened hand at the grasp pose touches nothing yet (the pre-grasp pose)
+            self.query.set_arm(side, q)
+            return not self.query.in_collision(tolerance=self.config.contact_tolerance)
+
+        grasp = ik.solve(palm, restarts=1, rng=np.random.default_rng(0), accept=free_at_palm)
+        if not grasp.success:
+            self._reject("no collision-free arm pose")
+            return None
+        approach = Pose(palm.pos + palm.rot[:, 1] * cfg.clearance, palm.rot)  # back along -r = +y_palm
+
+        def free_at_approach(q: np.ndarray) -> bool:
+            self.query.set_arm(side, q)
+            return not self.query.in_collision()
+
+        back = ik.solve(approach, seed=grasp.q, accept=free_at_approach)
+        if not back.success:
+            self._reject("no free approach")
+            return None
+        self.query.set_arm(side, grasp.q)
+        return grasp.q, back.q, approach
+
+    def _evaluate(self, template: GraspTemplate, palms: Mapping[str, Pose]) -> tuple[float, tuple[GraspContact, ...], list[HandGrasp]] | None:
+        hands = []
+        placed = {}
+        for side in template.hands:
+            opened, closed = self._open_hand(side, template)
+            placement = self._place_hand(side, palms[side], opened)
+            if placement is None:
+                return None
+            placed[side] = (placement, opened, closed)
+        for side in template.hands:  # both arms are placed: now close the fingers
+            (arm_q, _, _), _, _ = placed[side]
+            self.query.set_arm(side, arm_q)
+        for side in template.hands:
+            (arm_q, back_q, approach), opened, closed = placed[side]
+            hand = close_fingers(self.query, self._chains[side], opened, closed, tolerance=self.config.contact_tolerance * 0.5)
+            hands.append(HandGrasp(side, palms[side], approach, tuple(map(float, arm_q)), tuple(map(float, back_q)),
+                                   dict(opened), dict(hand.joint_values)))
+        allowed = frozenset().union(*(self._hand_geoms[s] for s in template.hands))
+        if self.query.in_collision(allow_object=allowed, tolerance=self.config.contact_tolerance):
+            self._reject("closed hand collides")
+            return None
+        contacts = grasp_contacts(self.query, template.hands, self.config.contact_tolerance)
+        if len(contacts) < 2:
+            self._reject("fewer than 2 contacts")
+            return None
+        eps = grasp_epsilon(self.query, contacts, template.hand_friction)
+        if eps < self.config.min_epsilon:
+            self._reject("no force closure")
+            return None
+        if not carries_weight(self.query, contacts, template.hand_friction):
+            self._reject("cannot carry the weight")
+            return None
+        return eps, contacts, hands
+
+    def search(self, template: GraspTemplate, object_pose: TablePose, started: float | None = None) -> GraspResult:
+        """The first stable grasp of `template` for the object at `object_pose` (module docstring)."""
+        started = time.perf_counter() if started is None else started
+        self.query.set_object(object_pose)
+        home = self.scene.home_configuration()
+        tried = 0
+        for density in range(1, self.config.refinements + 2):
+            per_hand = {side: self.candidates(side, template.approach[side], object_pose, density) for side in template.hands}
+            lead = template.hands[0]
+            for i, palm in enumerate(per_hand[lead]):
+                if tried >= self.config.max_candidates or time.perf_counter() - started > self.config.time_limit_s:
+                    return GraspResult(False, template.name, (), (), 0.0, tried, "time or candidate budget exhausted", time.perf_counter() - started)
+                tried += 1
+                self.query.set_configuration(home)
+                palms = {lead: palm}
+                for other in template.hands[1:]:
+                    # the other hand mirrors the lead's palm through the object's vertical plane
+                    palms[other] = self._mirror_palm(palm, object_pose) if i < len(per_hand[other]) else per_hand[other][0]
+                result = self._evaluate(template, palms)
+                if result is not None:
+                    eps, contacts, hands = result
+                    return GraspResult(True, template.name, tuple(hands), contacts, eps, tried, "", time.perf_counter() - started)
+        return GraspResult(False, template.name, (), (), 0.0, tried, f"no stable grasp among {tried} candidates", time.perf_counter() - started)
+
+    def _mirror_palm(self, palm: Pose, object_pose: TablePose) -> Pose:
+        """The palm pose mirrored through the vertical plane x–z through the object's centre (world)."""
+        mirror = np.diag([1.0, -1.0, 1.0])
+        pos = palm.pos.copy()
+        pos[1] = 2 * object_pose.y - pos[1]
+        rot = mirror @ palm.rot @ mirror
+        return Pose(pos, rot)
+
+
+def search_grasps(
+    query: SceneQuery,
+    templates: Sequence[GraspTemplate],
+    object_pose: TablePose,
+    config: GraspSearchConfig = GraspSearchConfig(),
+) -> GraspResult:
+    """Try grasp templates in order; the first stable grasp wins (§4.6)."""
+    started = time.perf_counter()
+    search = GraspSearch(query, config)
+    last = GraspResult(False, "", (), (), 0.0, 0, "no grasp types to try", 0.0)
+    total = 0
+    for template in templates:
+        result = search.search(template, object_pose, started)
+        total += result.candidates
+        if result.success:
+            return result
+        last = result
+    return GraspResult(False, last.grasp_type, (), (), 0.0, total, last.reason, time.perf_counter() - started)
