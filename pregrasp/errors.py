@@ -27,3 +27,18 @@ class RobotDescriptionError(PregraspInputError):
 
 class OutputPathError(PregraspInputError):
     """An output path that cannot be written (missing folder, existing file without --force)."""
+
+
+class TemplateError(PregraspInputError):
+    """A template database file that is missing, malformed or inconsistent (names file, entry and field).
+
+    `problems` lists every fault found, one line each; the message is the first (and the count).
+    """
+
+    def __init__(self, message: str, problems: tuple[str, ...] = ()):
+        super().__init__(message)
+        self.problems: tuple[str, ...] = problems or (message,)
+
+
+class ClassifierModelError(PregraspInputError):
+    """A classifier weight file that is missing, malformed or does not match the features."""
