@@ -17,6 +17,6 @@ class CommandResult:
 
 
 # Registration order is the order in `pregrasp --help`.
-from pregrasp.commands import version_info  # noqa: E402
+from pregrasp.commands import classify, templates, version_info  # noqa: E402
 
-COMMAND_MODULES = [version_info]
+COMMAND_MODULES = [version_info, classify, templates]
