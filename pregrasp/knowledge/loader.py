@@ -258,7 +258,7 @@ def _unit_vector(walk: _Walk, value: Any, path: str) -> tuple[float, float, floa
     if abs(norm - 1.0) > _UNIT_TOL:
         walk.fault(path, f"must be a unit vector, has length {norm:.4g}")
         return None
-    return tuple(float(x) / norm for x in v)  # type: ignore[return-value]
+    return v  # kept as written (unit within 1e-3); palm_rotation normalises  # type: ignore[return-value]
 
 
 def _starting_pose(walk: _Walk, data: dict, path: str, d: tuple[float, float, float] | None) -> StartingPose | None:
@@ -296,8 +296,20 @@ _POSE_KEYS = ("c", "x_s", "f", "r", "w", "normal", "contacts", "retarget")
 
 
 class _Reader:
-    def __init__(self, walk: _Walk, hand: _HandCheck, available_hands: Collection[str]):
+    def __init__(self, walk: _Walk, hand: _HandCheck, available_hands: Collection[str], top: Mapping[str, Any]):
         self.walk, self.hand, self.available = walk, hand, tuple(available_hands)
+        # names present in the file, valid or not: a reference to a faulty entry is not reported again
+        self.defined = {k: set(top.get(k) or ()) if isinstance(top.get(k), dict) else set()
+                        for k in ("regions", "manipulations", "grasp_types")}
+
+    def dangling(self, kind: str, name: str, valid: Mapping[str, Any], path: str, what: str) -> bool:
+        """True if `name` is not usable; reports it unless it is defined but faulty."""
+        if name in valid:
+            return False
+        if name not in self.defined[kind]:
+            known = ", ".join(sorted(self.defined[kind])) or "none"
+            self.walk.fault(path, f"unknown {what} {name!r} (known: {known})")
+        return True
 
     def regions(self, data: Any) -> dict[str, FinalRegion]:
         out: dict[str, FinalRegion] = {}
@@ -363,8 +375,7 @@ class _Reader:
                 continue
             action = self.walk.string(t.get("action"), f"{path}.action", ACTIONS) if "action" in t else None
             region = self.walk.string(t.get("final_region"), f"{path}.final_region") if "final_region" in t else None
-            if region is not None and region not in regions:
-                self.walk.fault(f"{path}.final_region", f"unknown region {region!r} (known: {', '.join(regions) or 'none'})")
+            if region is not None and self.dangling("regions", region, regions, f"{path}.final_region", "region"):
                 region = None
             desc = self.walk.string(t.get("description"), f"{path}.description") if "description" in t else None
             cons = _constraints(self.walk, t.get("constraints"), f"{path}.constraints", MANIPULATION_CONSTRAINTS) if "constraints" in t else None
@@ -416,8 +427,7 @@ class _Reader:
                     approach = MappingProxyType(sides) if all(sides.values()) else None
             valid = self.walk.strings(t.get("regions"), f"{path}.regions") if "regions" in t else None
             for k, r in enumerate(valid or ()):
-                if r not in regions:
-                    self.walk.fault(f"{path}.regions[{k}]", f"unknown region {r!r} (known: {', '.join(regions) or 'none'})")
+                if self.dangling("regions", r, regions, f"{path}.regions[{k}]", "region"):
                     valid = None
             aperture = self.walk.numbers(t.get("aperture"), f"{path}.aperture", 2, "m") if "aperture" in t else None
             if aperture is not None and not 0.0 < aperture[0] < aperture[1]:
@@ -451,13 +461,11 @@ class _Reader:
         cons = _constraints(w, t.get("constraints"), f"{path}.constraints", PRESHAPE_CONSTRAINTS) if "constraints" in t else None
         g = w.strings(t.get("grasp_types"), f"{path}.grasp_types") if "grasp_types" in t else None
         for k, gname in enumerate(g or ()):
-            if gname not in grasps:
-                w.fault(f"{path}.grasp_types[{k}]", f"unknown grasp type {gname!r}")
+            if self.dangling("grasp_types", gname, grasps, f"{path}.grasp_types[{k}]", "grasp type"):
                 g = None
         m = w.strings(t.get("manipulations"), f"{path}.manipulations") if "manipulations" in t else None
         for k, mname in enumerate(m or ()):
-            if mname not in manipulations:
-                w.fault(f"{path}.manipulations[{k}]", f"unknown manipulation {mname!r}")
+            if self.dangling("manipulations", mname, manipulations, f"{path}.manipulations[{k}]", "manipulation"):
                 m = None
         hands_present = [h for h in HANDS if h in t]
         if not hands_present:
@@ -529,8 +537,7 @@ class _Reader:
                     examples = None
             cm = w.strings(t.get("manipulations"), f"{path}.manipulations") if "manipulations" in t else None
             for k, mname in enumerate(cm or ()):
-                if mname not in manipulations:
-                    w.fault(f"{path}.manipulations[{k}]", f"unknown manipulation {mname!r}")
+                if self.dangling("manipulations", mname, manipulations, f"{path}.manipulations[{k}]", "manipulation"):
                     cm = None
             preshapes: list[Preshape] = []
             pok = True
@@ -567,11 +574,11 @@ def parse_database(
         couplings = shadow_hand_couplings() if couplings is None else couplings
     walk = _Walk(source)
     hand = _HandCheck(hand_limits, couplings or ())
-    reader = _Reader(walk, hand, available_hands)
     top = walk.table(dict(data), "", ("schema_version", "hand_model", "held_out", "rating", "reference_scene",
                                       "regions", "manipulations", "grasp_types", "categories"))
     if top is None:
         raise TemplateError(walk.problems[0], tuple(walk.problems))
+    reader = _Reader(walk, hand, available_hands, top)
     version = top.get("schema_version")
     if "schema_version" in top and version != SCHEMA_VERSION:
         walk.fault("schema_version", f"must be {SCHEMA_VERSION}, got {_kind(version)}")
