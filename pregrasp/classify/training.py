@@ -10,7 +10,8 @@ above it — saying how much that feature varies within the category (`DEFAULT_N
 * what is characteristic varies little, and only on the side where the category ends: flat
   objects are thin (height may shrink freely, grow little); light boxes are narrow across the
   footprint, so the hand spans them (width may shrink freely, grow little); heavy boxes are
-  wide; boxes have flat sides (curvature near 0), cylinders round ones (curvature near 1);
+  wide; boxes have flat sides (curvature near 0, up to about 0.3 for rounded vertical edges),
+  cylinders round ones (curvature near 1, down to about 0.3 for a rounded-square jug);
 * what is incidental varies a lot: the outline of a flat object (a card, a disc, a key: its
   curvature is uniform on [0, 1]), the length and height of a box, the mass of anything (an
   empty or a full container).
@@ -51,11 +52,11 @@ DEFAULT_NOISE: dict[str, dict[str, Spread]] = {
     "flat": {"length": (0.6, 0.6), "width": (0.6, 0.6), "height": (1.0, 0.4),
              "mass": (1.0, 1.5), "curvature": "uniform"},
     "light_box": {"length": (0.6, 0.6), "width": (0.6, 0.15), "height": (0.6, 0.6),
-                  "mass": (0.8, 0.6), "curvature": (0.08, 0.08)},
+                  "mass": (0.8, 0.6), "curvature": (0.08, 0.2)},
     "heavy_box": {"length": (0.6, 0.6), "width": (0.25, 0.6), "height": (0.6, 0.6),
-                  "mass": (0.6, 0.8), "curvature": (0.08, 0.08)},
+                  "mass": (0.6, 0.8), "curvature": (0.08, 0.2)},
     "cylinder": {"length": (0.5, 0.5), "width": (0.5, 0.5), "height": (0.5, 0.5),
-                 "mass": (0.8, 0.8), "curvature": (0.3, 0.3)},
+                 "mass": (0.8, 0.8), "curvature": (0.35, 0.35)},
 }
 #: Used for a category that the noise model does not name.
 FALLBACK_NOISE: dict[str, Spread] = {"length": (0.5, 0.5), "width": (0.5, 0.5), "height": (0.5, 0.5),
