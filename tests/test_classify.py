@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import time
 
 import numpy as np
@@ -323,20 +324,20 @@ def test_cli_classify_mesh_file(tmp_path, capsys):
 
 
 @pytest.mark.parametrize(
-    "args, text",
+    "args, pattern",  # the object library's wording when it is present, ours when it is not
     [
-        (["--mass", "0"], "finite positive number of kg"),
-        (["--mass", "-2"], "finite positive number of kg"),
-        ([], "is it in millimetres"),
+        (["--mass", "0"], r"finite positive number of kg|positive, finite number of kilograms"),
+        (["--mass", "-2"], r"finite positive number of kg|positive, finite number of kilograms"),
+        ([], r"is it in millimetres|--units mm"),
     ],
 )
-def test_cli_classify_bad_input(tmp_path, capsys, args, text):
+def test_cli_classify_bad_input(tmp_path, capsys, args, pattern):
     path = tmp_path / "tin.stl"
     trimesh.creation.cylinder(radius=100, height=60, sections=32).export(path)
     argv = ["classify", "--mesh", str(path)] + (args or ["--mass", "0.45"])
     assert main(argv) == 2
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and text in err
+    assert err.count("\n") == 1 and re.search(pattern, err)
 
 
 def test_cli_classify_with_mismatched_model(tmp_path, capsys):

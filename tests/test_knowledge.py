@@ -384,3 +384,10 @@ def test_cli_bad_database_file(tmp_path, data, capsys):
     assert main(["templates", "list", "--file", str(path)]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "bad.toml: regions.front_of_body_centre: overlaps" in err
+
+
+def test_command_line_variants_match_the_schema():
+    from pregrasp.commands.templates import VARIANTS as cli_variants
+    from pregrasp.knowledge.schema import VARIANTS
+
+    assert cli_variants == VARIANTS

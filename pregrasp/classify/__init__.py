@@ -1,14 +1,26 @@
-"""Object classification (paper §5.1): features from the mesh and weight, an MLP over them."""
+"""Object classification (paper §5.1): features from the mesh and weight, an MLP over them.
 
-from pregrasp.classify.classifier import Classification, classify, classify_features, shipped_weights
-from pregrasp.classify.features import FEATURE_NAMES, ObjectFeatures, compute_features
+Names are imported on first use, so that `import pregrasp.classify.<module>` stays light.
+"""
 
-__all__ = [
-    "Classification",
-    "FEATURE_NAMES",
-    "ObjectFeatures",
-    "classify",
-    "classify_features",
-    "compute_features",
-    "shipped_weights",
-]
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+_EXPORTS = {
+    "Classification": "pregrasp.classify.classifier",
+    "classify": "pregrasp.classify.classifier",
+    "classify_features": "pregrasp.classify.classifier",
+    "shipped_weights": "pregrasp.classify.classifier",
+    "FEATURE_NAMES": "pregrasp.classify.features",
+    "ObjectFeatures": "pregrasp.classify.features",
+    "compute_features": "pregrasp.classify.features",
+}
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str) -> Any:
+    if name in _EXPORTS:
+        return getattr(importlib.import_module(_EXPORTS[name]), name)
+    raise AttributeError(f"module 'pregrasp.classify' has no attribute {name!r}")

@@ -12,14 +12,14 @@ import argparse
 import importlib
 import importlib.util
 from types import ModuleType
-from typing import Iterable
+from typing import TYPE_CHECKING, Iterable
 
-import numpy as np
-import trimesh
-
-from pregrasp.classify.features import compute_features
-from pregrasp.classify.training import TrainingExample
 from pregrasp.errors import MeshError, PregraspInputError, UnknownObjectError
+
+if TYPE_CHECKING:  # heavy imports happen on use, not when the command line is built
+    import trimesh
+
+    from pregrasp.classify.training import TrainingExample
 
 _MODULE = "pregrasp.world.objects"
 _UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001, "in": 0.0254}
@@ -45,14 +45,17 @@ def require_objects() -> ModuleType:
     return module
 
 
-def library_object(name: str) -> tuple[trimesh.Trimesh, float]:
+def library_object(name: str) -> tuple["trimesh.Trimesh", float]:
     """Mesh (object frame) and mass of a library object."""
     obj = require_objects().load_library_object(name)
     return obj.mesh, float(obj.mass)
 
 
-def training_examples(examples: Iterable[tuple[str, str]]) -> list[TrainingExample]:
+def training_examples(examples: Iterable[tuple[str, str]]) -> list["TrainingExample"]:
     """Features of the (object name, category) pairs, computed from the library's meshes."""
+    from pregrasp.classify.features import compute_features
+    from pregrasp.classify.training import TrainingExample
+
     out = []
     for name, category in examples:
         mesh, mass = library_object(name)
@@ -72,7 +75,7 @@ def add_object_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--units", default="m", choices=sorted(_UNITS), help="length unit of the mesh file (default m)")
 
 
-def resolve(args: argparse.Namespace) -> tuple[str, trimesh.Trimesh, float]:
+def resolve(args: argparse.Namespace) -> tuple[str, "trimesh.Trimesh", float]:
     """(name, mesh, mass) for the command-line object arguments."""
     name, mesh_path = getattr(args, "object", None), getattr(args, "mesh", None)
     mass, units = getattr(args, "mass", None), getattr(args, "units", "m")
@@ -94,7 +97,10 @@ def resolve(args: argparse.Namespace) -> tuple[str, trimesh.Trimesh, float]:
     return str(mesh_path), _read_mesh(mesh_path, units), float(mass)
 
 
-def _read_mesh(path: str, units: str) -> trimesh.Trimesh:
+def _read_mesh(path: str, units: str) -> "trimesh.Trimesh":
+    import numpy as np
+    import trimesh
+
     if units not in _UNITS:
         raise PregraspInputError(f"unknown units {units!r} (known: {', '.join(sorted(_UNITS))})")
     try:

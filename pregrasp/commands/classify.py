@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import argparse
 
-from pregrasp.classify.classifier import classify
-from pregrasp.classify.features import FEATURE_NAMES, FEATURE_UNITS
 from pregrasp.classify.library import add_object_arguments, resolve
 from pregrasp.commands import CommandResult
 
@@ -18,6 +16,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 
 
 def run(args: argparse.Namespace) -> CommandResult:
+    from pregrasp.classify.classifier import classify
+    from pregrasp.classify.features import FEATURE_NAMES, FEATURE_UNITS
+
     name, mesh, mass = resolve(args)
     result = classify(mesh, mass, weights=args.model, name=name)
     payload = {"object": name, **result.as_dict()}

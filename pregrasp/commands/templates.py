@@ -9,9 +9,8 @@ from pathlib import Path
 
 from pregrasp.commands import CommandResult
 from pregrasp.errors import OutputPathError, TemplateError
-from pregrasp.knowledge.loader import default_database_path, load_database
-from pregrasp.knowledge.render import entry_payload, entry_text, list_payload, list_text
-from pregrasp.knowledge.schema import VARIANTS
+
+VARIANTS = ("categories", "single_class", "misclassified")  # pregrasp.knowledge.schema.VARIANTS
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -43,6 +42,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 
 
 def run(args: argparse.Namespace) -> CommandResult:
+    from pregrasp.knowledge.loader import load_database
+    from pregrasp.knowledge.render import entry_payload, entry_text, list_payload, list_text
+
     action = args.templates_command
     if action == "list":
         db = load_database(args.file, variant=args.variant)
@@ -62,6 +64,8 @@ def run(args: argparse.Namespace) -> CommandResult:
 
 
 def _validate(path: str) -> CommandResult:
+    from pregrasp.knowledge.loader import load_database
+
     try:
         db = load_database(path)
     except TemplateError as error:
@@ -95,6 +99,7 @@ def _train(args: argparse.Namespace) -> CommandResult:
     from pregrasp.classify.library import training_examples
     from pregrasp.classify.model import dumps
     from pregrasp.classify.training import TrainingConfig, train_classifier
+    from pregrasp.knowledge.loader import load_database
 
     target = _output_path(args.out, args.force)
     db = load_database(args.file)
