@@ -137,7 +137,7 @@ def test_nominal_contact_and_start_poses_lie_along_the_offset():
 def test_hand_rotation():
     rot = hand_rotation(np.array([0.0, 0.0, -1.0]), np.array([1.0, 0.0, 0.2]))
     np.testing.assert_allclose(rot.T @ rot, np.eye(3), atol=1e-12)
-    np.testing.assert_allclose(rot[:, 1], [0, 0, 1], atol=1e-12)  # palm faces down: -y = r
-    np.testing.assert_allclose(rot[:, 2], [1, 0, 0], atol=1e-12)  # fingers forward (w made ⟂ r)
+    np.testing.assert_allclose(rot[:, 2], np.array([1, 0, 0.2]) / np.linalg.norm([1, 0, 0.2]), atol=1e-12)  # fingers along w
+    assert rot[2, 1] > 0.95  # the palm faces down: y = −r made orthogonal to w
     with pytest.raises(ValueError, match="parallel"):
         hand_rotation(np.array([0, 0, 1.0]), np.array([0, 0, 2.0]))

@@ -37,15 +37,26 @@ HAND_FRICTION = 1.0  # hand–object friction (the Shadow Hand model's geoms, DE
 
 
 @dataclass(frozen=True)
+class HandInput:
+    """One hand of a preshape: its configuration c and starting-pose tuple."""
+
+    side: str  # "right" or "left"
+    hand_config: Mapping[str, float]  # c, by hand-local joint name ("FFJ2"); omitted joints are 0
+    template: StartingPoseTemplate  # (x_s, f, d, r, w) of eq. (4), for P
+
+
+@dataclass(frozen=True)
 class PreshapeInput:
     """What phase 2 needs of a preshape S = (c, P, C_S, G, M), eq. (2)."""
 
     name: str
-    side: str  # the acting hand: "right" or "left"
-    hand_config: Mapping[str, float]  # c, by hand-local joint name ("FFJ2"); omitted joints are 0
-    template: StartingPoseTemplate  # (x_s, f, d, r, w) of eq. (4), for P
-    region_size: float  # size(F) of its manipulation's final region, relative to the table (eq. 7)
-    min_contacts: int = 2  # C_S: fingertips that must touch the object
+    hands: tuple[HandInput, ...]  # one, or two for a two-handed preshape
+    region_size: float  # size(F) of its manipulations' final regions (eq. 7)
+    min_contacts: int = 2  # C_S: fingertips that must touch the object (all hands together)
+
+    @property
+    def sides(self) -> tuple[str, ...]:
+        return tuple(h.side for h in self.hands)
 
 
 @dataclass(frozen=True)
@@ -54,20 +65,20 @@ class AdaptationConfig:
     threshold: float = 5.0  # Q_p below this is not good enough (e.g. 2 contacts + satisfied C_S)
     contact_tolerance: float = 1e-3  # |d| of a touching pad, m
     reach_radius: float = 1.10  # shoulder to palm, m: beyond it no IK is tried
-    ik_restarts: int = 2
+    ik_restarts: int = 0  # random restarts rarely rescue a starting pose: its neighbours are tried anyway
     allowed_penetration: float = 2e-3  # non-pad hand parts inside the object, m
     new_pose_iterations: int = 3  # 2c: hand moves toward the fingertips' closest points
     new_pose_candidates: int = 3  # 2c: how many of the best rejected adaptations to retry
-    merge_distance: float = 1e-3  # starting positions closer than this are one pose
+    merge_distance: float = 0.01  # starting positions closer than this are one pose, m
+    enough_per_preshape: int = 3  # stop a preshape's starting poses after this many rate above the threshold
     reach_in: float = 0.01  # the palm moves this far into the object before the fingers adapt, m
     clearance: float = 0.06  # the approach starts this far back in free space, m
 
 
 @dataclass(frozen=True)
-class AdaptedPreshape:
-    """An adapted preshape: hand pose, arm and hand joints, contacts and its Q_p terms."""
+class AdaptedHand:
+    """One hand of an adapted preshape."""
 
-    name: str
     side: str
     modes: tuple[str, str, str]
     nominal_pose: Pose  # palm at x_s + f
@@ -78,13 +89,29 @@ class AdaptedPreshape:
     hand_q: Mapping[str, float]  # adapted finger joints (model names)
     template_hand_q: Mapping[str, float]  # c (model names)
     contacts: tuple[FingerContact, ...]
+
+    @property
+    def n_contacts(self) -> int:
+        return sum(c.in_contact for c in self.contacts)
+
+
+@dataclass(frozen=True)
+class AdaptedPreshape:
+    """An adapted preshape: per hand its pose, arm and hand joints and contacts; its Q_p terms."""
+
+    name: str
+    hands: tuple[AdaptedHand, ...]
     score: PreshapeScore
     constraints_ok: bool
     new_start: bool  # made by step 2c
 
     @property
     def n_contacts(self) -> int:
-        return sum(c.in_contact for c in self.contacts)
+        return sum(h.n_contacts for h in self.hands)
+
+    @property
+    def modes(self) -> tuple[str, str, str]:
+        return self.hands[0].modes
 
 
 @dataclass(frozen=True)
@@ -115,12 +142,14 @@ class PreshapeAdapter:
         self._arm_limits = {side: m.jnt_range[[m.joint(j).id for j in self.robot.arm_joints(side)]] for side in self.robot.sides}
         self._hand_geoms = {side: self.query.hand_geoms(side) for side in self.robot.sides}
         self._finger_geoms = {side: frozenset(g for c in self._chains[side] for g in c.geoms) for side in self.robot.sides}
+        self._seeds: dict[str, np.ndarray] = {}
 
     # ---------------------------------------------------------------------------------------
-    def hand_template(self, preshape: PreshapeInput) -> dict[str, float]:
-        values = {j: 0.0 for j in self.robot.finger_joints(preshape.side)}
-        for local, value in preshape.hand_config.items():
-            values[self.robot.hand_joint(preshape.side, local)] = float(value)
+    def hand_template(self, hand: HandInput) -> dict[str, float]:
+        """c by model joint name (finger joints the template omits are 0)."""
+        values = {j: 0.0 for j in self.robot.finger_joints(hand.side)}
+        for local, value in hand.hand_config.items():
+            values[self.robot.hand_joint(hand.side, local)] = float(value)
         return values
 
     def _set_hand(self, side: str, values: Mapping[str, float]) -> None:
@@ -146,82 +175,82 @@ class PreshapeAdapter:
         result = ik.solve(target, seed=seed, restarts=self.config.ik_restarts, rng=np.random.default_rng(0), accept=accept)
         return result.q if result.success else None
 
-    def _constraints(self, preshape: PreshapeInput, adaptation: FingerAdaptation) -> bool:
-        """sat(C_S): enough pads touch, nothing but the pads enters the object, the fingers can push it."""
-        side = preshape.side
-        if adaptation.n_contacts < preshape.min_contacts:
-            return False
-        pads = self.query.hand_geoms(side, [c.finger for c in adaptation.contacts])
-        if self.query.in_collision(allow_object=pads, tolerance=self.config.allowed_penetration):
-            return False
-        obj = self.scene.object
-        needed = pushing_force_needed(obj.mass, obj.friction)
+    def _pushing_capacity(self, side: str, contacts: tuple[FingerContact, ...]) -> float:
+        """Force (N) the touching pads of one hand can push the object with sideways."""
         chains = {c.name: c for c in self._chains[side]}
         jacobians, directions, torques = [], [], []
-        for contact in adaptation.contacts:
+        for contact in contacts:
             if not contact.in_contact:
                 continue
             chain = chains[contact.finger]
             normal = np.asarray(contact.object_point) - np.asarray(contact.finger_point)
-            if np.linalg.norm(normal) < 1e-9:  # touching exactly: push along the pad's outward side
+            if np.linalg.norm(normal) < 1e-9:  # touching exactly: push from the pad's link toward the contact
                 normal = np.asarray(contact.object_point) - self.query.data.xpos[chain.distal_body]
             normal = normal / np.linalg.norm(normal)
-            jac = chain.fold_jacobian(self.query.point_jacobian(chain.distal_body, np.asarray(contact.finger_point), chain.dofs))
-            jacobians.append(jac)
+            jacobians.append(chain.fold_jacobian(self.query.point_jacobian(chain.distal_body, np.asarray(contact.finger_point), chain.dofs)))
             directions.append(normal)
             # a pad pressing down pushes sideways through friction: weight the vertical part by μ_hand
             torques.append(chain.torque_limits * (np.linalg.norm(normal[:2]) + HAND_FRICTION * abs(normal[2])))
-        return finger_force_capacity(jacobians, directions, torques) >= needed
+        return finger_force_capacity(jacobians, directions, torques)
 
-    def _rate(self, preshape: PreshapeInput, pose: StartingPose, arm_q: np.ndarray, start_q: np.ndarray,
-              template: Mapping[str, float], adaptation: FingerAdaptation, new_start: bool) -> AdaptedPreshape:
-        ok = self._constraints(preshape, adaptation)
-        arm_joints = len(self.robot.arm_joints(preshape.side))
-        score = preshape_score(
-            adaptation.n_contacts, preshape.region_size, ok, arm_q[:arm_joints], self._arm_limits[preshape.side], self.config.weights
+    def _rate(self, preshape: PreshapeInput, hands: list[AdaptedHand], new_start: bool) -> AdaptedPreshape:
+        """Q_p (eq. 7) with sat(C_S): enough pads touch, nothing but the pads enters the object or
+        the table, and the touching fingers can push the object (μ_table m g)."""
+        n_contacts = sum(h.n_contacts for h in hands)
+        pads = frozenset().union(*(self.query.hand_geoms(h.side, [c.finger for c in h.contacts]) for h in hands))
+        ok = n_contacts >= preshape.min_contacts and not self.query.in_collision(
+            allow_object=pads, tolerance=self.config.allowed_penetration
         )
-        return AdaptedPreshape(
-            name=preshape.name, side=preshape.side, modes=pose.modes, nominal_pose=pose.nominal,
-            contact_pose=pose.contact, start_pose=pose.start,
-            arm_q=tuple(float(v) for v in arm_q), start_arm_q=tuple(float(v) for v in start_q),
-            hand_q=dict(adaptation.joint_values), template_hand_q=dict(template), contacts=adaptation.contacts,
-            score=score, constraints_ok=ok, new_start=new_start,
-        )
+        if ok:
+            obj = self.scene.object
+            capacity = sum(self._pushing_capacity(h.side, h.contacts) for h in hands)
+            ok = capacity >= pushing_force_needed(obj.mass, obj.friction)
+        arm_q = np.concatenate([np.asarray(h.arm_q)[: len(self.robot.arm_joints(h.side))] for h in hands])
+        limits = np.concatenate([self._arm_limits[h.side] for h in hands])
+        score = preshape_score(n_contacts, preshape.region_size, ok, arm_q, limits, self.config.weights)
+        return AdaptedPreshape(name=preshape.name, hands=tuple(hands), score=score, constraints_ok=ok, new_start=new_start)
 
     # ---------------------------------------------------------------------------------------
-    def adapt_preshape(self, preshape: PreshapeInput, object_pose: TablePose, counts: dict[str, int]) -> list[AdaptedPreshape]:
-        """Steps 1–3 for every starting pose of one preshape (module docstring)."""
-        side = preshape.side
+    def poses_of(self, hand: HandInput, object_pose: TablePose) -> list[StartingPose]:
         obj = self.scene.object
-        self.query.set_object(object_pose)
         centre_z = self.scene.table.top_z + float(obj.extents[2]) / 2
-        shoulder = self.query.shoulder_position(side)
-        template = self.hand_template(preshape)
-        poses = starting_poses(preshape.template, obj.extents, object_pose, centre_z, shoulder,
-                               reach_in=self.config.reach_in, clearance=self.config.clearance)
+        return starting_poses(hand.template, obj.extents, object_pose, centre_z, self.query.shoulder_position(hand.side),
+                              reach_in=self.config.reach_in, clearance=self.config.clearance)
+
+    def adapt_preshape(self, preshape: PreshapeInput, object_pose: TablePose, counts: dict[str, int]) -> list[AdaptedPreshape]:
+        """Steps 1–3 for every starting pose of one preshape (module docstring). The hands of a
+        two-handed preshape take their starting poses with the same retargeting modes together."""
+        self.query.set_configuration(self.scene.home_configuration(), object_pose)
+        per_hand = [self.poses_of(hand, object_pose) for hand in preshape.hands]
         seen: list[np.ndarray] = []
-        results = []
-        for pose in poses:
+        results: list[AdaptedPreshape] = []
+        self._seeds = {hand.side: self._ik[hand.side].home for hand in preshape.hands}
+        for poses in zip(*per_hand):
+            if sum(r.score.total >= self.config.threshold for r in results) >= self.config.enough_per_preshape:
+                counts["not_needed"] = counts.get("not_needed", 0) + 1
+                continue
             counts["starting_poses"] = counts.get("starting_poses", 0) + 1
-            if any(np.linalg.norm(pose.contact.pos - p) < self.config.merge_distance for p in seen):
+            key = np.concatenate([p.contact.pos for p in poses])
+            if any(np.linalg.norm(key - k) < self.config.merge_distance for k in seen):
                 counts["duplicates"] = counts.get("duplicates", 0) + 1
                 continue
-            seen.append(pose.contact.pos)
-            adapted = self._adapt_at(preshape, pose, template, counts, new_start=False)
+            seen.append(key)
+            adapted = self._adapt_at(preshape, list(poses), counts, new_start=False)
             if adapted is not None:
                 results.append(adapted)
         return results
 
-    def _adapt_at(self, preshape: PreshapeInput, pose: StartingPose, template: Mapping[str, float],
-                  counts: dict[str, int], new_start: bool) -> AdaptedPreshape | None:
-        side = preshape.side
-        shoulder = self.query.shoulder_position(side)
-        if np.linalg.norm(pose.contact.pos - shoulder) > self.config.reach_radius:
+    def _place(self, hand: HandInput, pose: StartingPose, counts: dict[str, int]) -> tuple[np.ndarray, np.ndarray] | None:
+        """Step 1 for one hand: reachable contact and start poses, free of collisions."""
+        side = hand.side
+        if np.linalg.norm(pose.contact.pos - self.query.shoulder_position(side)) > self.config.reach_radius:
             counts["unreachable"] = counts.get("unreachable", 0) + 1
             return None
-        self._set_hand(side, template)
-        home = self._ik[side].home
-        arm_q = self._solve_arm(side, pose.contact, home, at_contact=True)
+        self._set_hand(side, self.hand_template(hand))
+        # neighbouring starting poses are close: seed from the last solution, then from home
+        arm_q = self._solve_arm(side, pose.contact, self._seeds.get(side, self._ik[side].home), at_contact=True)
+        if arm_q is None and self._seeds.get(side) is not None and self._seeds[side] is not self._ik[side].home:
+            arm_q = self._solve_arm(side, pose.contact, self._ik[side].home, at_contact=True)
         if arm_q is None:
             counts["unreachable_or_colliding"] = counts.get("unreachable_or_colliding", 0) + 1
             return None
@@ -230,21 +259,45 @@ class PreshapeAdapter:
             counts["no_free_approach"] = counts.get("no_free_approach", 0) + 1
             return None
         self.query.set_arm(side, arm_q)
-        adaptation = adapt_fingers(self.query, self._chains[side], template, contact_tolerance=self.config.contact_tolerance)
-        counts["adapted"] = counts.get("adapted", 0) + 1
-        return self._rate(preshape, pose, arm_q, start_q, template, adaptation, new_start)
+        self._seeds[side] = arm_q
+        return arm_q, start_q
 
-    def new_starting_pose(self, preshape: PreshapeInput, rejected: AdaptedPreshape, counts: dict[str, int]) -> AdaptedPreshape | None:
-        """Step 2c: keep c, move the hand toward the closest surface points of its fingertips, adapt again."""
-        template = dict(rejected.template_hand_q)
+    def _adapt_at(self, preshape: PreshapeInput, poses: list[StartingPose], counts: dict[str, int], new_start: bool) -> AdaptedPreshape | None:
+        placed = []
+        for hand, pose in zip(preshape.hands, poses):
+            placement = self._place(hand, pose, counts)
+            if placement is None:
+                return None
+            placed.append(placement)
+        hands = []
+        for hand, pose, (arm_q, start_q) in zip(preshape.hands, poses, placed):
+            template = self.hand_template(hand)
+            adaptation = adapt_fingers(self.query, self._chains[hand.side], template, contact_tolerance=self.config.contact_tolerance)
+            hands.append(
+                AdaptedHand(
+                    side=hand.side, modes=pose.modes, nominal_pose=pose.nominal, contact_pose=pose.contact, start_pose=pose.start,
+                    arm_q=tuple(float(v) for v in arm_q), start_arm_q=tuple(float(v) for v in start_q),
+                    hand_q=dict(adaptation.joint_values), template_hand_q=dict(template), contacts=adaptation.contacts,
+                )
+            )
+        counts["adapted"] = counts.get("adapted", 0) + 1
+        return self._rate(preshape, hands, new_start)
+
+    def new_starting_pose(self, preshape: PreshapeInput, rejected: AdaptedPreshape, object_pose: TablePose,
+                          counts: dict[str, int]) -> AdaptedPreshape | None:
+        """Step 2c: keep c, move each hand toward the closest surface points of its fingertips
+        that do not touch yet (their mean displacement), adapt again."""
         current = rejected
         for _ in range(self.config.new_pose_iterations):
-            free = [c for c in current.contacts if not c.in_contact and np.all(np.isfinite(c.object_point))]
-            if not free:
+            moved = []
+            for hand in current.hands:
+                free = [c for c in hand.contacts if not c.in_contact and np.all(np.isfinite(c.object_point))]
+                shift = np.mean([np.asarray(c.object_point) - np.asarray(c.finger_point) for c in free], axis=0) if free else np.zeros(3)
+                moved.append(StartingPose(hand.modes, *(Pose(p.pos + shift, p.rot) for p in (hand.nominal_pose, hand.contact_pose, hand.start_pose))))
+            if all(np.allclose(m.contact.pos, h.contact_pose.pos) for m, h in zip(moved, current.hands)):
                 break
-            shift = np.mean([np.asarray(c.object_point) - np.asarray(c.finger_point) for c in free], axis=0)
-            moved = [Pose(p.pos + shift, p.rot) for p in (current.nominal_pose, current.contact_pose, current.start_pose)]
-            candidate = self._adapt_at(preshape, StartingPose(current.modes, *moved), template, counts, new_start=True)
+            self.query.set_configuration(self.scene.home_configuration(), object_pose)
+            candidate = self._adapt_at(preshape, moved, counts, new_start=True)
             if candidate is None:
                 break
             current = candidate
@@ -263,6 +316,7 @@ def adapt_preshapes(
     """Phase 2 for all preshapes of a category (module docstring)."""
     started = time.perf_counter()
     adapter = adapter if adapter is not None else PreshapeAdapter(scene, config)
+    config = adapter.config
     counts: dict[str, int] = {}
     everything: list[AdaptedPreshape] = []
     by_name = {p.name: p for p in preshapes}
@@ -273,9 +327,10 @@ def adapt_preshapes(
     bad = [a for a in everything if a.score.total < config.threshold]
     if not good:
         for rejected in bad[: config.new_pose_candidates]:
-            retried = adapter.new_starting_pose(by_name[rejected.name], rejected, counts)
+            retried = adapter.new_starting_pose(by_name[rejected.name], rejected, object_pose, counts)
             if retried is not None and retried.score.total >= config.threshold:
                 good.append(retried)
         good.sort(key=lambda a: -a.score.total)
     counts["above_threshold"] = len(good)
+    adapter.query.set_configuration(scene.home_configuration(), object_pose)
     return AdaptationResult(adapted=tuple(good), rejected=tuple(bad), counts=counts, elapsed_s=time.perf_counter() - started)

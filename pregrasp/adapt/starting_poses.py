@@ -35,6 +35,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pregrasp.knowledge.schema import palm_rotation, shoulder_alignment
 from pregrasp.world.kinematics import Pose
 from pregrasp.world.scene import TablePose, yaw_rotation
 
@@ -89,7 +90,7 @@ def shoulder_signs(shoulder_world: np.ndarray, object_pose: TablePose) -> np.nda
     """S = diag(s_x, s_y, 1): the axis flips that give the shoulder positive x, y in the object frame."""
     rot = yaw_rotation(object_pose.yaw)
     local = rot.T @ (np.asarray(shoulder_world, dtype=float)[:3] - np.array([object_pose.x, object_pose.y, 0.0]))
-    return np.array([1.0 if local[0] >= 0 else -1.0, 1.0 if local[1] >= 0 else -1.0, 1.0])
+    return shoulder_alignment(local)
 
 
 def retarget_coordinate(x: float, d: float, new_d: float, mode: str) -> float:
@@ -117,20 +118,11 @@ def retargeted_positions(template: StartingPoseTemplate, new_dims: Sequence[floa
 
 
 def hand_rotation(roll_axis: np.ndarray, yaw_axis: np.ndarray) -> np.ndarray:
-    """Palm-frame rotation from the palm normal r and the finger direction w.
-
-    Palm frame (pregrasp.world.kinematics): z = w (toward the fingers), y = −r (the palm faces
-    −y), x = y × z. w is first made orthogonal to r (Gram–Schmidt)."""
-    r = np.asarray(roll_axis, dtype=float)
-    r = r / np.linalg.norm(r)
-    w = np.asarray(yaw_axis, dtype=float)
-    w = w - np.dot(w, r) * r
-    norm = np.linalg.norm(w)
-    if norm < 1e-9:
+    """Palm-frame rotation from the palm normal r and the finger direction w: z = w, y = −r made
+    orthogonal to z, x = y × z (`pregrasp.knowledge.schema.palm_rotation`)."""
+    if np.linalg.norm(np.cross(roll_axis, yaw_axis)) < 1e-9 * np.linalg.norm(roll_axis) * np.linalg.norm(yaw_axis):
         raise ValueError("the roll and yaw axes must not be parallel")
-    z = w / norm
-    y = -r
-    return np.column_stack([np.cross(y, z), y, z])
+    return palm_rotation(roll_axis, yaw_axis)
 
 
 def object_frame(object_pose: TablePose, centre_height: float) -> Pose:

@@ -168,11 +168,17 @@ class ArmIK:
         body = self.model.body(self.palm_body).id
         data = configuration.data
         pos_err = rot_err = np.inf
+        iteration = 0
+        history: list[float] = []
         for iteration in range(1, max_iterations + 1):
             pos_err = float(np.linalg.norm(data.xpos[body] - target.pos))
             rot_err = rotation_angle(data.xmat[body].reshape(3, 3), target.rot)
             if pos_err <= pos_tol and rot_err <= rot_tol:
                 return IKResult(True, configuration.q[self._qpos_index].copy(), pos_err, rot_err, iteration - 1)
+            # stagnation: far from the target and no longer getting closer (limits or out of reach)
+            history.append(pos_err + 0.1 * rot_err)
+            if len(history) > 8 and history[-1] > 0.98 * history[-6] and pos_err > 20 * pos_tol:
+                break
             try:
                 velocity = mink.solve_ik(configuration, tasks, 1.0, "daqp", damping=1e-4, limits=self.mink_limits)
             except mink.NoSolutionFound:
@@ -181,7 +187,7 @@ class ArmIK:
         pos_err = float(np.linalg.norm(data.xpos[body] - target.pos))
         rot_err = rotation_angle(data.xmat[body].reshape(3, 3), target.rot)
         ok = pos_err <= pos_tol and rot_err <= rot_tol
-        return IKResult(ok, configuration.q[self._qpos_index].copy(), pos_err, rot_err, max_iterations)
+        return IKResult(ok, configuration.q[self._qpos_index].copy(), pos_err, rot_err, iteration)
 
 
 @functools.lru_cache(maxsize=8)
