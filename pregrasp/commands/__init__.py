@@ -17,6 +17,6 @@ class CommandResult:
 
 
 # Registration order is the order in `pregrasp --help`.
-from pregrasp.commands import classify, demo, objects, scene, templates, version_info  # noqa: E402
+from pregrasp.commands import adapt, classify, demo, objects, scene, templates, version_info  # noqa: E402
 
-COMMAND_MODULES = [demo, objects, classify, templates, scene, version_info]
+COMMAND_MODULES = [demo, objects, classify, templates, adapt, scene, version_info]
