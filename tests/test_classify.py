@@ -11,7 +11,7 @@ import pytest
 import trimesh
 
 from pregrasp.classify import FEATURE_NAMES, ObjectFeatures, classify, classify_features, compute_features
-from pregrasp.classify.library import objects_module
+from pregrasp.world.objects import load_library_object
 from pregrasp.classify.model import ClassifierWeights, default_model_path, dumps, load_weights, weights_from_json
 from pregrasp.classify.training import TrainingConfig, TrainingExample, posterior, train_classifier
 from pregrasp.cli import main
@@ -279,10 +279,9 @@ def test_table2_objects_from_reference_features(name):
         assert result.category == TABLE2[name], (name, row, result.probabilities)
 
 
-@pytest.mark.skipif(objects_module() is None, reason="pregrasp.world.objects (the object library) is not in this checkout yet")
 @pytest.mark.parametrize("name", sorted(TABLE2))
 def test_table2_objects_from_the_library(name):
-    obj = objects_module().load_library_object(name)
+    obj = load_library_object(name)
     result = classify(obj.mesh, obj.mass, name=name)
     assert result.category == TABLE2[name], result.probabilities
 
@@ -366,10 +365,6 @@ def test_cli_train_classifier(tmp_path, capsys, monkeypatch):
     assert out.read_text() == "keep me"
     assert main(["templates", "train-classifier", "--out", str(tmp_path / "no" / "model.json")]) == 2
     assert "does not exist" in capsys.readouterr().err
-    if objects_module() is None:
-        assert main(["templates", "train-classifier", "--out", str(tmp_path / "new.json")]) == 2
-        assert "object library" in capsys.readouterr().err
-        assert not (tmp_path / "new.json").exists()
     # with stand-in examples and a small network: writes a model that classifies
     examples = {e.name: e for e in primitive_examples()}
     monkeypatch.setattr(library, "training_examples", lambda pairs: [examples[n] for n, _ in pairs])

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from pregrasp.classify.library import add_object_arguments, resolve
+from pregrasp.world.objects import add_object_arguments, resolve_object
 from pregrasp.commands import CommandResult
 
 
@@ -19,7 +19,8 @@ def run(args: argparse.Namespace) -> CommandResult:
     from pregrasp.classify.classifier import classify
     from pregrasp.classify.features import FEATURE_NAMES, FEATURE_UNITS
 
-    name, mesh, mass = resolve(args)
+    obj = resolve_object(args.object, args.mesh, args.mass, args.units)
+    name, mesh, mass = obj.name, obj.mesh, float(obj.mass)
     result = classify(mesh, mass, weights=args.model, name=name)
     payload = {"object": name, **result.as_dict()}
     probs = ", ".join(f"{c} {p:.3f}" for c, p in sorted(result.probabilities.items(), key=lambda kv: -kv[1]))
