@@ -17,6 +17,8 @@ import numpy as np
 
 from pregrasp.world.kinematics import FingerChain, SceneQuery
 
+TABLE_CLEARANCE = 1e-4  # m: fingers stop before they press into the table (the collision tolerance)
+
 
 @dataclass(frozen=True)
 class ClosedHand:
@@ -27,7 +29,7 @@ class ClosedHand:
 def _chain_gap(query: SceneQuery, chain: FingerChain, tolerance: float) -> tuple[float, bool]:
     """The chain's smallest distance to the object, and whether it has entered the table."""
     gap = min(query.geom_distance(g, max_distance=0.2)[0] for g in chain.geoms)
-    return gap, query.table_penetration(chain.geoms) > tolerance
+    return gap, query.table_penetration(chain.geoms) > TABLE_CLEARANCE
 
 
 def close_fingers(

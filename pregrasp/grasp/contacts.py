@@ -1,8 +1,10 @@
 """Grasp contacts from the real finger and object geometry, and whether they hold the object.
 
 Contacts are the hand's finger links and palm geoms within `tolerance` of the object; each
-contact's point is the nearest point on the object and its normal the object's outward face
-normal there (from the mesh), negated to point into the object. Quality is the Ferrari–Canny
+contact's point is the nearest point on the object and its normal points from the hand's nearest
+point to it (into the object) — at an edge or a corner that is the true contact normal, where a
+face normal is not; for a gap too small to give a direction, the normal of the touching capsule
+there, and for a pad pressed slightly inside the object, the mesh's face normal. Quality is the Ferrari–Canny
 epsilon (`pregrasp.grasp.quality`) about the object's centre of mass, torques divided by the
 radius of the object's bounding sphere.
 
@@ -30,6 +32,7 @@ from pregrasp.world.kinematics import FingerChain, SceneQuery, finger_chains
 
 GRAVITY = 9.81
 PALM_FORCE_LIMIT = 40.0  # N: a palm contact is pushed by the arm, far stronger than a finger
+NORMAL_FROM_GAP = 2e-4  # m: gaps at least this wide give the contact normal
 
 
 @dataclass(frozen=True)
@@ -65,7 +68,7 @@ def grasp_contacts(query: SceneQuery, sides: Sequence[str], tolerance: float = 2
     """The hand–object contacts at the current state: every finger link and palm geom within
     `tolerance` of the object (see the module docstring)."""
     model = query.model
-    found: list[tuple[str, str, int, np.ndarray, np.ndarray, float, FingerChain | None]] = []
+    found: list[tuple[str, str, int, int, np.ndarray, np.ndarray, float, FingerChain | None]] = []
     for side in sides:
         chain_of = {g: c for c in finger_chains(query.scene, side) for g in c.geoms}
         palm_body = model.body(query.scene.robot.palm_body(side)).id
@@ -76,16 +79,43 @@ def grasp_contacts(query: SceneQuery, sides: Sequence[str], tolerance: float = 2
             dist, on_hand, on_object = query.geom_distance(geom)
             if dist <= tolerance and np.all(np.isfinite(on_object)):
                 part = chain.name if chain is not None else "palm"
-                found.append((side, part, int(model.geom_bodyid[geom]), on_hand, on_object, dist, chain))
+                found.append((side, part, int(model.geom_bodyid[geom]), geom, on_hand, on_object, dist, chain))
     if not found:
         return ()
-    normals = -_surface_normals(query, np.array([f[4] for f in found]))
+    face_normals = -_surface_normals(query, np.array([f[5] for f in found]))
     contacts = []
-    for (side, part, body, on_hand, on_object, dist, chain), normal in zip(found, normals):
+    for (side, part, body, geom, on_hand, on_object, dist, chain), face_normal in zip(found, face_normals):
+        # the contact normal is the direction between the nearest points (exact for convex
+        # shapes, and right at edges and corners); when they coincide, the mesh face normal
+        gap = np.asarray(on_object) - np.asarray(on_hand)
+        if dist > NORMAL_FROM_GAP:
+            normal = gap / np.linalg.norm(gap)
+        elif dist >= 0.0:
+            normal = _capsule_normal(query, geom, np.asarray(on_object))
+            normal = face_normal if normal is None else normal
+        else:  # penetrating: the nearest points of MuJoCo's distance query give no direction
+            normal = face_normal
         limit = PALM_FORCE_LIMIT if chain is None else link_force_limit(query, chain, body, on_hand, normal)
         contacts.append(GraspContact(side=side, part=part, point=tuple(map(float, on_object)), normal=tuple(map(float, normal)),
                                      distance=float(dist), force_limit=float(limit)))
     return tuple(contacts)
+
+
+def _capsule_normal(query: SceneQuery, geom: int, point: np.ndarray) -> np.ndarray | None:
+    """For a capsule touching `point`: the direction from its axis to the point (its surface
+    normal there), or None for other geom types."""
+    import mujoco
+
+    model, data = query.model, query.data
+    if model.geom_type[geom] != mujoco.mjtGeom.mjGEOM_CAPSULE:
+        return None
+    axis = data.geom_xmat[geom].reshape(3, 3)[:, 2]
+    half = model.geom_size[geom][1]
+    centre = data.geom_xpos[geom]
+    t = np.clip(np.dot(point - centre, axis), -half, half)
+    direction = point - (centre + t * axis)
+    norm = np.linalg.norm(direction)
+    return direction / norm if norm > 1e-9 else None
 
 
 def object_centre_and_length(query: SceneQuery) -> tuple[np.ndarray, float]:

@@ -1,10 +1,11 @@
 """Final grasp search (paper §4.6, §5.4): adapt template grasps to the object where it lies.
 
 A grasp template gives, per hand, a hand configuration c_g and the object side the hand comes
-from. Candidate palm poses are sampled around the object on that side (positions on a grid over
-the side, palm stand-offs, and hand orientations: the palm normal tilted from facing the side
-toward facing down, and turned about itself), ordered so that the most natural ones — fingers
-pointing away from the shoulder — come first. For each candidate:
+from. Candidate palm poses put the template's *grasp centre* (where its thumb and fingers meet,
+by forward kinematics of c_g) at points of the object near that side — on a grid over the side,
+at fractions of the depth inside it — with hand orientations sampled around it (the palm normal
+tilted from facing the side toward facing down or up, and turned about itself), the most
+natural first: fingers pointing away from the shoulder. For each candidate:
 
 1. the arm IK must reach the palm pose and the approach pose `clearance` back along the palm
    normal, with the arm, palm and (at the approach) the whole hand free of collisions;
@@ -28,6 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pregrasp.grasp.closing import close_fingers
+from pregrasp.knowledge.schema import GraspType
 from pregrasp.grasp.contacts import GraspContact, carries_weight, grasp_contacts, grasp_epsilon
 from pregrasp.world.kinematics import Pose, SceneQuery, arm_ik, finger_chains
 from pregrasp.world.scene import TablePose, yaw_rotation
@@ -59,8 +61,9 @@ class GraspSearchConfig:
     contact_tolerance: float = 2e-3
     clearance: float = 0.06
     open_fraction: float = 0.3
-    standoffs: tuple[float, ...] = (0.035, 0.06)
-    tilts_deg: tuple[float, ...] = (0.0, 45.0, 90.0)
+    inward: tuple[float, ...] = (0.1, 0.5)  # grasp centre this fraction of the depth inside the approached side
+    tilts_deg: tuple[float, ...] = (0.0, 45.0, 90.0, -45.0, -90.0)
+    curled: float = 1.2  # rad of J2 flexion: a finger curled this far takes no part in the grasp
     turns: int = 8
     grid: int = 3
     refinements: int = 1
@@ -122,6 +125,7 @@ class GraspSearch:
         self._finger_geoms = {s: frozenset(g for c in self._chains[s] for g in c.geoms) for s in self.robot.sides}
         self._hand_geoms = {s: query.hand_geoms(s) for s in self.robot.sides}
         self.rejections: dict[str, int] = {}
+        self._centres: dict[tuple[str, str], np.ndarray] = {}
 
     def _reject(self, why: str) -> None:
         self.rejections[why] = self.rejections.get(why, 0) + 1
@@ -135,9 +139,34 @@ class GraspSearch:
             return [SIDE_NORMALS[approach]]
         return [SIDE_NORMALS[approach]]
 
-    def candidates(self, side: str, approach: str, object_pose: TablePose, density: int) -> list[Pose]:
-        """Palm poses around the object on the `approach` side, most natural first."""
+    def grasp_centre(self, side: str, template: GraspTemplate) -> np.ndarray:
+        """Where the template closes, in the palm frame: the midpoint between the thumb tip and
+        the mean tip of the fingers that take part (closed flexion below `curled`), by FK."""
+        key = (side, template.name)
+        if key not in self._centres:
+            _, closed = self._open_hand(side, template)
+            saved = self.query.configuration()
+            self._set_hand(side, closed)
+            palm = self.query.palm_pose(side)
+            tips = {f: palm.rot.T @ (p - palm.pos) for f, p in self.query.fingertip_positions(side).items()}
+            robot = self.robot
+            taking_part = []
+            for finger in robot.finger_names():
+                if finger == "th":
+                    continue
+                flexion = [closed[j] for j in robot.finger_joints(side, finger) if robot.hand_local_name(side, j)[-2:] == "J2"]
+                if not flexion or flexion[0] < self.config.curled:
+                    taking_part.append(tips[finger])
+            fingers = np.mean(taking_part, axis=0) if taking_part else np.mean([t for f, t in tips.items() if f != "th"], axis=0)
+            self._centres[key] = 0.5 * (tips["th"] + fingers) if "th" in tips else fingers
+            self.query.set_configuration(saved)
+        return self._centres[key]
+
+    def candidates(self, side: str, template: GraspTemplate, object_pose: TablePose, density: int) -> list[Pose]:
+        """Palm poses that put the template's grasp centre at points of the object near its
+        `approach` side, in sampled orientations, most natural first (module docstring)."""
         cfg = self.config
+        approach = template.approach[side]
         obj = self.scene.object
         ext = np.asarray(obj.extents, dtype=float)
         rot = yaw_rotation(object_pose.yaw)
@@ -146,38 +175,36 @@ class GraspSearch:
         reach_dir = centre - shoulder
         reach_dir[2] = 0.0
         reach_dir /= max(np.linalg.norm(reach_dir), 1e-9)
+        grasp_centre = self.grasp_centre(side, template)
         grid = cfg.grid * density
         turns = cfg.turns * density
+        down = np.array([0.0, 0.0, -1.0])
         poses: list[tuple[float, Pose]] = []
         for n in self._side_normals(approach, object_pose):
             e1, e2 = _orthonormal(n)
-            # distance from the centre to the side along n (support of the box in direction n)
-            local_n = rot.T @ n
-            depth = float(np.abs(local_n) @ (ext / 2))
+            depth = float(np.abs(rot.T @ n) @ (ext / 2))  # centre to the side along n
             span1 = float(np.abs(rot.T @ e1) @ (ext / 2))
             span2 = float(np.abs(rot.T @ e2) @ (ext / 2))
             offsets = np.linspace(-0.5, 0.5, grid) if grid > 1 else np.zeros(1)
-            for tilt in cfg.tilts_deg:
+            side_face = abs(n[2]) < 0.5
+            for tilt in (cfg.tilts_deg if side_face else (0.0,)):
                 t = math.radians(tilt)
-                # palm normal from facing the side (−n) toward facing down (−z)
-                down = np.array([0.0, 0.0, -1.0])
-                r = -n * math.cos(t) + down * math.sin(t) if abs(n[2]) < 0.5 else -n
+                # palm normal from facing the side (tilt 0) toward facing down (+90°) or up (−90°)
+                r = -n * math.cos(t) + down * math.sin(t) if side_face else -n
                 r /= np.linalg.norm(r)
-                if abs(n[2]) >= 0.5 and tilt > 0:
-                    continue  # top/bottom: no tilt
                 f1, f2 = _orthonormal(r)
                 for a in np.linspace(0, 2 * math.pi, turns, endpoint=False):
                     w = math.cos(a) * f1 + math.sin(a) * f2
                     palm_rot = palm_rotation(r, w)
                     natural = float(np.dot(w, reach_dir)) + 0.3 * float(-w[2])
-                    for standoff in cfg.standoffs:
+                    for inward in cfg.inward:
                         for o1 in offsets:
                             for o2 in offsets:
-                                surface = centre + depth * n + o1 * span1 * e1 + o2 * span2 * e2
-                                palm = surface - r * standoff
+                                target = centre + depth * (1.0 - 2.0 * inward) * n + o1 * span1 * e1 + o2 * span2 * e2
+                                palm = target - palm_rot @ grasp_centre
                                 if palm[2] < self.scene.table.top_z + 0.01 and not self._beyond_table_edge(palm):
                                     continue  # the palm would be inside the table
-                                poses.append((-natural + 0.01 * (abs(o1) + abs(o2)), Pose(palm, palm_rot)))
+                                poses.append((-natural + 0.01 * (abs(o1) + abs(o2)) + 0.02 * inward, Pose(palm, palm_rot)))
         poses.sort(key=lambda item: item[0])
         return [p for _, p in poses]
 
@@ -192,7 +219,8 @@ class GraspSearch:
         opened = {}
         for joint, value in closed.items():
             local = self.robot.hand_local_name(side, joint)
-            flexion = local[-2:] in ("J2", "J1", "J0") and not local.startswith("TH")
+            # flexion opens (fingers J2–J0, thumb J3–J0); spread (J3, LFJ4) and thumb rotation (THJ4) stay
+            flexion = local[-2:] in ("J2", "J1", "J0") or (local.startswith("TH") and local != "THJ4")
             opened[joint] = value * self.config.open_fraction if flexion else value
         return opened, closed
 
@@ -250,7 +278,8 @@ class GraspSearch:
             hands.append(HandGrasp(side, palms[side], approach, tuple(map(float, arm_q)), tuple(map(float, back_q)),
                                    dict(opened), dict(hand.joint_values)))
         allowed = frozenset().union(*(self._hand_geoms[s] for s in template.hands))
-        if self.query.in_collision(allow_object=allowed, tolerance=self.config.contact_tolerance):
+        # the closed hand may press into the object a little, but must not touch the table
+        if self.query.in_collision(allow_object=allowed, object_tolerance=self.config.contact_tolerance):
             self._reject("closed hand collides")
             return None
         contacts = grasp_contacts(self.query, template.hands, self.config.contact_tolerance)
@@ -273,7 +302,7 @@ class GraspSearch:
         home = self.scene.home_configuration()
         tried = 0
         for density in range(1, self.config.refinements + 2):
-            per_hand = {side: self.candidates(side, template.approach[side], object_pose, density) for side in template.hands}
+            per_hand = {side: self.candidates(side, template, object_pose, density) for side in template.hands}
             lead = template.hands[0]
             for i, palm in enumerate(per_hand[lead]):
                 if tried >= self.config.max_candidates or time.perf_counter() - started > self.config.time_limit_s:
@@ -317,3 +346,14 @@ def search_grasps(
             return result
         last = result
     return GraspResult(False, last.grasp_type, (), (), 0.0, total, last.reason, time.perf_counter() - started)
+
+
+def template_from_grasp_type(grasp_type: GraspType, hand_friction: float = 1.0) -> GraspTemplate:
+    """A database grasp type (`pregrasp.knowledge.schema.GraspType`) as a search template."""
+    return GraspTemplate(
+        name=grasp_type.name,
+        hands=grasp_type.hand_names,
+        configurations={hand: dict(values) for hand, values in grasp_type.configurations.items()},
+        approach=dict(grasp_type.approach),
+        hand_friction=hand_friction,
+    )

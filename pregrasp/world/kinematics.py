@@ -441,19 +441,23 @@ class SceneQuery:
 
     # -- collisions
     def collisions(
-        self, allow_object: Collection[int] = (), tolerance: float = 1e-4, first_only: bool = False, ignore: Collection[int] = ()
+        self, allow_object: Collection[int] = (), tolerance: float = 1e-4, first_only: bool = False, ignore: Collection[int] = (),
+        object_tolerance: float | None = None,
     ) -> list[Contact]:
         """Penetrations deeper than `tolerance` at the current state, excluding the object resting
         on the table, robot geoms in `allow_object` touching the object (intended contacts) and
-        any contact of a geom in `ignore`."""
+        any contact of a geom in `ignore`. Robot–object penetrations may be given their own
+        tolerance (`object_tolerance`: the object is what the hand holds, the table is not)."""
+        object_tolerance = tolerance if object_tolerance is None else object_tolerance
         m, d = self.model, self.data
         mujoco.mj_collision(m, d)
         side_of = self.scene.robot_geom_side
         objects = self.scene.object_geoms
         found: list[Contact] = []
+        loosest = max(tolerance, object_tolerance)
         for i in range(d.ncon):
             contact = d.contact[i]
-            if contact.dist >= -tolerance:
+            if contact.dist >= -loosest:
                 continue
             g1, g2 = int(contact.geom1), int(contact.geom2)
             if g1 in ignore or g2 in ignore:
@@ -465,15 +469,17 @@ class SceneQuery:
             other = g2 if robot1 else g1
             mine = g1 if robot1 else g2
             if robot1 and robot2:
-                if self._same_hand(g1, g2):
+                if self._same_hand(g1, g2) or contact.dist >= -tolerance:
                     # finger–finger contacts inside one hand: the hand model's own pairs keep its
                     # fingers apart in physics; they are not collisions for planning
                     continue
                 kind = "robot-robot"
             elif other in objects:
-                if mine in allow_object:
+                if mine in allow_object or contact.dist >= -object_tolerance:
                     continue
                 kind = "robot-object"
+            elif contact.dist >= -tolerance:
+                continue
             elif other in self._table_geoms:
                 kind = "robot-table"
             else:
@@ -494,8 +500,10 @@ class SceneQuery:
         name = self.model.geom(geom).name
         return name or f"{self.model.body(self.model.geom_bodyid[geom]).name}#{geom}"
 
-    def in_collision(self, allow_object: Collection[int] = (), tolerance: float = 1e-4, ignore: Collection[int] = ()) -> bool:
-        return bool(self.collisions(allow_object, tolerance, first_only=True, ignore=ignore))
+    def in_collision(
+        self, allow_object: Collection[int] = (), tolerance: float = 1e-4, ignore: Collection[int] = (), object_tolerance: float | None = None
+    ) -> bool:
+        return bool(self.collisions(allow_object, tolerance, first_only=True, ignore=ignore, object_tolerance=object_tolerance))
 
     # -- distances
     def fingertip_distances(self, side: str, max_distance: float = 0.5) -> tuple[FingertipDistance, ...]:

@@ -1,0 +1,170 @@
+"""Pre-grasp sliding (paper §4.5, §5.3): move the object into its final region F with the hand.
+
+The adapted preshape fixes the hand relative to the object (T_oh = T_wo⁻¹ T_wh at the contact
+pose). Target object poses are sampled in F — positions uniform in the region, yaw the start
+yaw plus a seeded turn ("to find reachable locations, the hand orientation has to be altered
+within the final region", §5.3) — shortest slides first. For a target, the end palm pose
+T_wo(target) T_oh must have a collision-free arm solution; then the slide is interpolated
+(object position linearly, yaw linearly, steps ≤ `step` m and ≤ `turn_step` rad) with the object
+moving rigidly with the hand, as the paper assumes, and IK is solved along it seeded from the
+previous step. C_M is checked at every step: the arm solution exists and is continuous
+(every joint moves less than `max_joint_step` rad between steps), nothing collides except the
+hand with the object, and the object stays supported (its centre over the table). The finger
+joints do not change, so the pads keep their contacts by construction.
+
+A failed slide still reports how far it got (the object pose of its last valid step and the
+fraction of the path that was valid): the inputs of Q_m (eq. 8) for the fallback of §4.2.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from pregrasp.knowledge.regions import RegionBounds
+from pregrasp.world.kinematics import Pose, SceneQuery, arm_ik
+from pregrasp.world.scene import TablePose, yaw_rotation
+
+
+@dataclass(frozen=True)
+class SlideConfig:
+    targets: int = 8  # target poses tried in F
+    max_turn: float = 0.6  # rad: largest change of yaw over a slide
+    step: float = 0.01  # m of object motion between IK steps
+    turn_step: float = 0.05  # rad of object yaw between IK steps
+    max_joint_step: float = 0.15  # rad: C_M continuity threshold (the database's max_joint_step)
+    margin: float = 0.02  # m: targets keep this far inside the region's edges
+
+
+@dataclass(frozen=True)
+class SlidePlan:
+    """A slide: the object's planned poses and, per step, the IK joints of each acting arm."""
+
+    success: bool
+    target: TablePose
+    reached: TablePose  # the last valid object pose (= target on success)
+    object_poses: tuple[TablePose, ...]
+    arm_paths: dict[str, np.ndarray]  # side -> (steps, IK joints)
+    valid_fraction: float  # of the path that satisfied C_M
+    reason: str
+
+
+def _pose_matrix(pose: TablePose, centre_z: float) -> Pose:
+    return Pose(np.array([pose.x, pose.y, centre_z]), yaw_rotation(pose.yaw))
+
+
+def sample_targets(start: TablePose, region: RegionBounds, config: SlideConfig, rng: np.random.Generator) -> list[TablePose]:
+    """Seeded target poses in the region (shrunk by the margin), nearest first."""
+    x0, x1 = region.x_min + config.margin, region.x_max - config.margin
+    y0, y1 = region.y_min + config.margin, region.y_max - config.margin
+    if x0 > x1:
+        x0 = x1 = (region.x_min + region.x_max) / 2
+    if y0 > y1:
+        y0 = y1 = (region.y_min + region.y_max) / 2
+    targets = []
+    for _ in range(config.targets):
+        turn = float(rng.uniform(-config.max_turn, config.max_turn))
+        targets.append(TablePose(float(rng.uniform(x0, x1)), float(rng.uniform(y0, y1)), start.yaw + turn))
+    # the nearest point of the region, without turning, first: the shortest slide
+    nearest = TablePose(min(max(start.x, x0), x1), min(max(start.y, y0), y1), start.yaw)
+    targets.insert(0, nearest)
+    targets.sort(key=lambda t: math.hypot(t.x - start.x, t.y - start.y) + 0.1 * abs(t.yaw - start.yaw))
+    return targets
+
+
+def interpolate(start: TablePose, target: TablePose, step: float, turn_step: float) -> list[TablePose]:
+    """Object poses from start to target (both included), steps ≤ `step` m and ≤ `turn_step` rad."""
+    distance = math.hypot(target.x - start.x, target.y - start.y)
+    n = max(1, math.ceil(distance / step), math.ceil(abs(target.yaw - start.yaw) / turn_step))
+    return [
+        TablePose(start.x + (target.x - start.x) * k / n, start.y + (target.y - start.y) * k / n, start.yaw + (target.yaw - start.yaw) * k / n)
+        for k in range(n + 1)
+    ]
+
+
+class SlidePlanner:
+    """Plans slides on one scene for a hand (or hands) holding the object at given arm joints."""
+
+    def __init__(self, query: SceneQuery, config: SlideConfig = SlideConfig()):
+        self.query = query
+        self.scene = query.scene
+        self.config = config
+        self._ik = {s: arm_ik(self.scene.robot, s) for s in self.scene.robot.sides}
+        self._hand_geoms = {s: query.hand_geoms(s) for s in self.scene.robot.sides}
+        self.centre_z = self.scene.table.top_z + float(self.scene.object.extents[2]) / 2
+
+    def _hold(self, sides: Sequence[str], arm_q: dict[str, np.ndarray], start: TablePose) -> dict[str, Pose]:
+        """T_oh for each hand: the palm in the object frame at the start."""
+        obj = _pose_matrix(start, self.centre_z)
+        hold = {}
+        for side in sides:
+            self.query.set_arm(side, arm_q[side])
+            hold[side] = obj.inverse().compose(self.query.palm_pose(side))
+        return hold
+
+    def _step_valid(self, sides: Sequence[str], pose: TablePose, hold: dict[str, Pose], seeds: dict[str, np.ndarray]) -> dict[str, np.ndarray] | None:
+        obj = _pose_matrix(pose, self.centre_z)
+        self.query.set_object(pose)
+        solved = {}
+        for side in sides:
+            result = self._ik[side].solve(obj.compose(hold[side]), seed=seeds[side], max_iterations=30)
+            if not result.success or np.max(np.abs(result.q - seeds[side])) > self.config.max_joint_step:
+                return None
+            self.query.set_arm(side, result.q)
+            solved[side] = result.q
+        allowed = frozenset().union(*(self._hand_geoms[s] for s in sides))
+        if self.query.in_collision(allow_object=allowed, tolerance=2e-3):
+            return None
+        if not bool(self.scene.table.contains(np.array([pose.x, pose.y]))[0]):
+            return None  # the object's centre would leave the table
+        return solved
+
+    def plan(self, sides: Sequence[str], arm_q: dict[str, np.ndarray], hand_q: dict[str, dict[str, float]], start: TablePose,
+             region: RegionBounds, rng: np.random.Generator) -> SlidePlan:
+        """The first valid slide into `region` (module docstring); the best partial one otherwise."""
+        self._set_hands(hand_q)
+        hold = self._hold(sides, arm_q, start)
+        best: SlidePlan | None = None
+        for target in sample_targets(start, region, self.config, rng):
+            plan = self._slide(sides, arm_q, hold, start, target)
+            if plan.success:
+                return plan
+            if best is None or plan.valid_fraction > best.valid_fraction:
+                best = plan
+        assert best is not None
+        return best
+
+    def _set_hands(self, hand_q: dict[str, dict[str, float]]) -> None:
+        m = self.query.model
+        for values in hand_q.values():
+            names = list(values)
+            index = np.array([m.jnt_qposadr[m.joint(n).id] for n in names])
+            self.query.set_qpos(index, np.array([values[n] for n in names]), forward=False)
+        self.query.forward()
+
+    def _slide(self, sides: Sequence[str], arm_q: dict[str, np.ndarray], hold: dict[str, Pose], start: TablePose, target: TablePose) -> SlidePlan:
+        # the end pose first: cheap rejection of unreachable targets
+        end_seeds = {s: arm_q[s] for s in sides}
+        obj_end = _pose_matrix(target, self.centre_z)
+        for side in sides:
+            end = self._ik[side].solve(obj_end.compose(hold[side]), seed=arm_q[side])
+            if not end.success:
+                return SlidePlan(False, target, start, (start,), {s: np.asarray([arm_q[s]]) for s in sides}, 0.0,
+                                 "the hand cannot reach the object's end pose")
+            end_seeds[side] = end.q
+        poses = interpolate(start, target, self.config.step, self.config.turn_step)
+        seeds = {s: np.asarray(arm_q[s], dtype=float) for s in sides}
+        paths = {s: [seeds[s]] for s in sides}
+        for k, pose in enumerate(poses[1:], start=1):
+            solved = self._step_valid(sides, pose, hold, seeds)
+            if solved is None:
+                fraction = (k - 1) / (len(poses) - 1)
+                return SlidePlan(False, target, poses[k - 1], tuple(poses[:k]), {s: np.asarray(p) for s, p in paths.items()}, fraction,
+                                 f"C_M violated at step {k} of {len(poses) - 1} (no continuous, collision-free arm solution)")
+            for s in sides:
+                paths[s].append(solved[s])
+            seeds = solved
+        return SlidePlan(True, target, target, tuple(poses), {s: np.asarray(p) for s, p in paths.items()}, 1.0, "")
