@@ -126,6 +126,7 @@ class GraspSearch:
         self._hand_geoms = {s: query.hand_geoms(s) for s in self.robot.sides}
         self.rejections: dict[str, int] = {}
         self._centres: dict[tuple[str, str], np.ndarray] = {}
+        self.seeds: dict[str, tuple[np.ndarray, ...]] = {}  # extra IK seeds per arm, tried before home
 
     def _reject(self, why: str) -> None:
         self.rejections[why] = self.rejections.get(why, 0) + 1
@@ -196,7 +197,8 @@ class GraspSearch:
                 for a in np.linspace(0, 2 * math.pi, turns, endpoint=False):
                     w = math.cos(a) * f1 + math.sin(a) * f2
                     palm_rot = palm_rotation(r, w)
-                    natural = float(np.dot(w, reach_dir)) + 0.3 * float(-w[2])
+                    # natural: fingers pointing away from the shoulder and, from a side, into the object
+                    natural = float(np.dot(w, reach_dir)) + 0.3 * float(-w[2]) + (0.5 * float(np.dot(w, -n)) if side_face else 0.0)
                     for inward in cfg.inward:
                         for o1 in offsets:
                             for o2 in offsets:
@@ -243,7 +245,11 @@ class GraspSearch:
             self.query.set_arm(side, q)
             return not self.query.in_collision(tolerance=self.config.contact_tolerance)
 
-        grasp = ik.solve(palm, restarts=1, rng=np.random.default_rng(0), accept=free_at_palm)
+        grasp = None
+        for seed in [*self.seeds.get(side, ()), None]:  # the caller's seeds (e.g. where the hand just was), then home
+            grasp = ik.solve(palm, seed=seed, restarts=0 if seed is not None else 1, rng=np.random.default_rng(0), accept=free_at_palm)
+            if grasp.success:
+                break
         if not grasp.success:
             self._reject("no collision-free arm pose")
             return None

@@ -1,0 +1,398 @@
+"""The pre-grasp planner with every fallback of the paper (§4.2, §4.6), and the direct-grasp baseline (§6.2).
+
+Pre-grasp strategy (Fig. 2):
+
+1. classify the object (phase 1) and take its category's templates;
+2. if the object already lies in a final region of the category, try the final grasp at once
+   (Fig. 7b);
+3. adapt the preshapes (phase 2) and, best rated first, for each of its manipulations
+   M_f = O.M ∩ S.M (eq. 5): slide the object into F (phase 3), then search the grasp types
+   G_f = S.G ∩ (g ∈ F) (eq. 6) there (phase 4). When no stable grasp is found: the same
+   manipulation toward another pose in F, then another manipulation, then the next worse
+   preshape (§4.6);
+4. if no manipulation reaches F, perform the best partial one by Q_m (eq. 8) and restart from
+   step 3 where the object then lies (§4.2);
+5. give up, saying what failed.
+
+Direct strategy (§6.2): no context and no sliding — the twelve grasp types in a seeded random
+order, each with its own time cap, until one gives a stable, reachable, collision-free grasp.
+
+Arm motions between the phases are planned with RRT-Connect (`pregrasp.motion`) and every
+phase is a joint trajectory of the acting arm(s) and hand(s) at a fixed dt.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from pregrasp.adapt.database import adaptation_config, category_inputs, object_depth, region_bounds, scene_anchors
+from pregrasp.adapt.preshapes import AdaptedPreshape, PreshapeAdapter, adapt_preshapes
+from pregrasp.adapt.rating import ManipulationWeights, manipulation_score
+from pregrasp.classify.classifier import classify
+from pregrasp.grasp.search import GraspResult, GraspSearch, GraspSearchConfig, template_from_grasp_type
+from pregrasp.knowledge.regions import RegionBounds, resolve_region
+from pregrasp.knowledge.schema import ObjectCategory, TemplateDatabase
+from pregrasp.manipulate.slide import SlideConfig, SlidePlan, SlidePlanner
+from pregrasp.motion.plan import plan_motion
+from pregrasp.motion.timing import acceleration_limits, time_parametrize, velocity_limits
+from pregrasp.motion.trajectory import JointTrajectory
+from pregrasp.plan import Plan, PlanPhase
+from pregrasp.world.kinematics import Pose, SceneQuery, arm_ik
+from pregrasp.world.scene import Scene, TablePose
+
+STRATEGIES = ("pregrasp", "direct")
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    time_budget_s: float = 20.0  # the whole plan
+    grasp_time_s: float = 2.0  # one grasp type's search (the paper's direct planner used 20 s)
+    motion_time_s: float = 1.0  # one RRT-Connect query
+    other_targets: int = 2  # §4.6: the same manipulation toward other poses in F
+    restarts: int = 1  # §4.2: partial manipulations by Q_m, then phase 2 again
+    dt: float = 0.01  # s, trajectory sampling
+    lift_height: float = 0.15  # m
+    retreat: float = 0.06  # m, palm back from the object after the slide
+    slide_speed: float = 0.05  # m/s of the object during the slide
+    squeeze: float = 0.08  # rad: finger flexion commanded past contact so the servos press
+    adaptation_preshapes: int = 4  # adapted preshapes tried, best first
+
+
+class PlanningFailure(Exception):
+    """Raised inside the planner to end a branch with a reason."""
+
+
+class Planner:
+    """Plans acquisitions on one scene; everything expensive is built once."""
+
+    def __init__(self, scene: Scene, db: TemplateDatabase, config: PlannerConfig = PlannerConfig()):
+        self.scene = scene
+        self.db = db
+        self.config = config
+        self.robot = scene.robot
+        self.query = SceneQuery(scene)
+        self.adapter = PreshapeAdapter(scene, adaptation_config(db))
+        self.slider = SlidePlanner(self.query, SlideConfig())
+        self.grasps = GraspSearch(self.query, GraspSearchConfig(time_limit_s=config.grasp_time_s))
+        self.anchors = scene_anchors(scene)
+        self.home = scene.home_configuration()
+        self._names = list(scene.joint_names)
+
+    # ------------------------------------------------------------------------------------------
+    def plan(self, pose: TablePose, strategy: str = "pregrasp", seed: int = 0) -> Plan:
+        if strategy not in STRATEGIES:
+            raise ValueError(f"unknown strategy {strategy!r} (known: {', '.join(STRATEGIES)})")
+        started = time.perf_counter()
+        self.timers = {"pregrasp": 0.0, "grasp": 0.0, "trajectory": 0.0}
+        self.stats: dict[str, int] = {}
+        self.grasps.rejections.clear()
+        rng = np.random.default_rng(seed)
+        try:
+            if strategy == "direct":
+                plan = self._direct(pose, rng, seed, started)
+            else:
+                plan = self._pregrasp(pose, rng, seed, started)
+        except PlanningFailure as failure:
+            plan = self._failed(pose, strategy, seed, str(failure), started)
+        return plan
+
+    # ------------------------------------------------------------------------------------------
+    def _budget_left(self, started: float) -> float:
+        return self.config.time_budget_s - (time.perf_counter() - started)
+
+    def _timed(self, key: str, fn, *args, **kwargs):
+        t0 = time.perf_counter()
+        try:
+            return fn(*args, **kwargs)
+        finally:
+            self.timers[key] += time.perf_counter() - t0
+
+    def _category(self) -> ObjectCategory:
+        obj = self.scene.object
+        return self.db.category_for(classify(obj.mesh, obj.mass).category)
+
+    def _regions(self, category: ObjectCategory, pose: TablePose) -> dict[str, RegionBounds]:
+        depth = object_depth(self.scene, pose)
+        return {m: resolve_region(self.db.regions[self.db.manipulations[m].final_region], self.anchors, depth) for m in category.manipulations}
+
+    def _pregrasp(self, pose: TablePose, rng: np.random.Generator, seed: int, started: float) -> Plan:
+        category = self._timed("pregrasp", self._category)
+        regions = self._timed("pregrasp", self._regions, category, pose)
+        failures: list[str] = []
+        # Fig. 7b: the object already lies in a final region: grasp it where it is.
+        for name, bounds in regions.items():
+            if bounds.contains(pose.x, pose.y):
+                region = self.db.manipulations[name].final_region
+                types = {g.name: g for p in category.preshapes for g in self.db.final_grasp_types(p, region)}
+                grasp = self._grasp(list(types.values()), pose, started)
+                if grasp.success:
+                    return self._build(pose, pose, None, None, None, grasp, category, name, bounds, "pregrasp", seed, started)
+                failures.append(f"in {region} already but {grasp.reason}")
+        current = pose
+        for restart in range(self.config.restarts + 1):
+            adaptation = self._timed("pregrasp", adapt_preshapes, self.scene, current,
+                                     category_inputs(self.db, category, self.scene, current), adapter=self.adapter)
+            if not adaptation.adapted:
+                failures.append("no reachable starting pose" if adaptation.counts.get("adapted", 0) == 0
+                                else "no adapted preshape above the Q_p threshold")
+                break
+            best_partial: tuple[float, SlidePlan, AdaptedPreshape] | None = None
+            tried_preshapes = set()
+            for adapted in adaptation.adapted:
+                if adapted.name in tried_preshapes:
+                    continue  # the best adaptation of each preshape; worse ones of the same preshape add little
+                tried_preshapes.add(adapted.name)
+                if len(tried_preshapes) > self.config.adaptation_preshapes or self._budget_left(started) <= 0:
+                    break
+                preshape = category.preshape(adapted.name)
+                for manipulation in self.db.final_manipulations(category, preshape):
+                    region_name = manipulation.final_region
+                    bounds = region_bounds(self.db, region_name, self.scene, current)
+                    types = self.db.final_grasp_types(preshape, region_name)
+                    for attempt in range(self.config.other_targets + 1):
+                        slide = self._timed("pregrasp", self._slide, adapted, current, bounds, rng)
+                        if not slide.success:
+                            q_m = manipulation_score(bounds.distance(slide.reached.x, slide.reached.y), 1.0 - slide.valid_fraction, False,
+                                                     ManipulationWeights(*self.db.rating.beta))
+                            if best_partial is None or q_m > best_partial[0]:
+                                best_partial = (q_m, slide, adapted)
+                            failures.append(f"{adapted.name}/{manipulation.name}: {slide.reason}")
+                            break
+                        # the arm is at the object after the slide: its end pose seeds the grasp IK
+                        self.grasps.seeds = {s: (path[-1],) for s, path in slide.arm_paths.items()}
+                        grasp = self._grasp(types, slide.target, started)
+                        self.grasps.seeds = {}
+                        if grasp.success:
+                            return self._build(pose, slide.target, adapted, slide, preshape.name, grasp, category, manipulation.name,
+                                               bounds, "pregrasp", seed, started)
+                        failures.append(f"{adapted.name}/{manipulation.name}: slid, but {grasp.reason}")
+            # §4.2: no manipulation reached F — perform the best partial one and adapt again there
+            if best_partial is None or restart == self.config.restarts:
+                break
+            reached = best_partial[1].reached
+            if np.hypot(reached.x - current.x, reached.y - current.y) < 0.01:
+                break
+            self.stats["restarts"] = self.stats.get("restarts", 0) + 1
+            current = reached
+        raise PlanningFailure("; ".join(dict.fromkeys(failures))[:2000] or "no plan")
+
+    def _direct(self, pose: TablePose, rng: np.random.Generator, seed: int, started: float) -> Plan:
+        types = list(self.db.grasp_types.values())
+        order = rng.permutation(len(types))
+        reasons = []
+        for i in order:
+            if self._budget_left(started) <= 0:
+                break
+            grasp = self._grasp([types[i]], pose, started)
+            if grasp.success:
+                return self._build(pose, pose, None, None, None, grasp, None, None, None, "direct", seed, started)
+            reasons.append(f"{types[i].name}: {grasp.reason}")
+        raise PlanningFailure("no stable, reachable, collision-free grasp: " + "; ".join(reasons))
+
+    def _slide(self, adapted: AdaptedPreshape, pose: TablePose, bounds: RegionBounds, rng: np.random.Generator) -> SlidePlan:
+        self.query.set_configuration(self.home, pose)
+        sides = [h.side for h in adapted.hands]
+        return self.slider.plan(sides, {h.side: np.asarray(h.arm_q) for h in adapted.hands}, {h.side: dict(h.hand_q) for h in adapted.hands},
+                                pose, bounds, rng)
+
+    def _grasp(self, grasp_types: Sequence, pose: TablePose, started: float) -> GraspResult:
+        t0 = time.perf_counter()
+        last = None
+        for grasp_type in grasp_types:
+            if not set(grasp_type.hand_names) <= set(self.robot.sides):
+                continue
+            self.query.set_configuration(self.home, pose)
+            result = self.grasps.search(template_from_grasp_type(grasp_type), pose)
+            last = result
+            if result.success:
+                break
+        self.timers["grasp"] += time.perf_counter() - t0
+        if last is None:
+            return GraspResult(False, "", (), (), 0.0, 0, "no grasp type of the robot's hands", 0.0)
+        if not last.success:
+            why = ", ".join(f"{k} {v}" for k, v in sorted(self.grasps.rejections.items(), key=lambda kv: -kv[1])[:3])
+            last = replace(last, reason=f"no stable grasp ({why})" if why else last.reason)
+        return last
+
+    # ------------------------------------------------------------------------------------------
+    def _failed(self, pose: TablePose, strategy: str, seed: int, reason: str, started: float) -> Plan:
+        obj = self.scene.object
+        total = time.perf_counter() - started
+        return Plan(
+            robot=self.robot.description.name, object=obj.name, object_mass=obj.mass, object_extents=tuple(map(float, obj.extents)),
+            strategy=strategy, seed=seed, success=False, failure=reason, start_pose=pose, final_pose=None, category=None,
+            preshape=None, manipulation=None, grasp_type=None, epsilon=None, slid=False, final_region=None, hands=(),
+            initial_configuration=dict(zip(self._names, map(float, self.home))), phases=(),
+            timings_s={**self.timers, "total": total}, stats={**self.stats, "grasp_rejections": dict(self.grasps.rejections)},
+        )
+
+    def _build(self, start_pose: TablePose, grasp_pose: TablePose, adapted: AdaptedPreshape | None, slide: SlidePlan | None,
+               preshape: str | None, grasp: GraspResult, category: ObjectCategory | None, manipulation: str | None,
+               bounds: RegionBounds | None, strategy: str, seed: int, started: float) -> Plan:
+        t0 = time.perf_counter()
+        try:
+            phases = _TrajectoryBuilder(self, seed).build(start_pose, adapted, slide, grasp, grasp_pose)
+        finally:
+            self.timers["trajectory"] += time.perf_counter() - t0
+        obj = self.scene.object
+        total = time.perf_counter() - started
+        return Plan(
+            robot=self.robot.description.name, object=obj.name, object_mass=obj.mass, object_extents=tuple(map(float, obj.extents)),
+            strategy=strategy, seed=seed, success=True, failure="", start_pose=start_pose, final_pose=grasp_pose,
+            category=category.name if category else None, preshape=preshape, manipulation=manipulation, grasp_type=grasp.grasp_type,
+            epsilon=grasp.epsilon, slid=slide is not None,
+            final_region={"x_min": bounds.x_min, "x_max": bounds.x_max, "y_min": bounds.y_min, "y_max": bounds.y_max} if bounds else None,
+            hands=tuple(h.side for h in grasp.hands), initial_configuration=dict(zip(self._names, map(float, self.home))),
+            phases=tuple(phases), timings_s={**self.timers, "total": total},
+            stats={**self.stats, "grasp_candidates": grasp.candidates},
+        )
+
+
+class _TrajectoryBuilder:
+    """Turns the chosen preshape, slide and grasp into timed joint trajectories (module docstring)."""
+
+    def __init__(self, planner: Planner, seed: int):
+        self.p = planner
+        self.query = planner.query
+        self.robot = planner.robot
+        self.seed = seed
+        self.dt = planner.config.dt
+        self.state = {n: float(v) for n, v in zip(planner._names, planner.home)}
+        self.phases: list[PlanPhase] = []
+
+    # -- helpers
+    def _joints(self, sides: Sequence[str]) -> list[str]:
+        return [j for s in sides for j in self.robot.ik_joints(s) + self.robot.finger_joints(s)]
+
+    def _vector(self, names: Sequence[str], values: Mapping[str, float] | None = None) -> np.ndarray:
+        source = {**self.state, **(values or {})}
+        return np.array([source[n] for n in names])
+
+    def _sync_query(self, object_pose: TablePose) -> None:
+        self.query.set_configuration(np.array([self.state[n] for n in self.p._names]), object_pose)
+
+    def _append(self, name: str, kind: str, trajectory: JointTrajectory, object_moves: bool = False) -> None:
+        self.phases.append(PlanPhase(name, kind, trajectory, object_moves))
+        self.state.update(zip(trajectory.joint_names, map(float, trajectory.end)))
+
+    def _straight(self, name: str, kind: str, names: Sequence[str], goal: Mapping[str, float], object_moves: bool = False) -> None:
+        """A straight joint-space move, time-parametrised within the limits."""
+        start = self._vector(names)
+        end = self._vector(names, goal)
+        traj = time_parametrize(np.stack([start, end]), tuple(names), velocity_limits(self.robot, names),
+                                acceleration_limits(self.robot, names), self.dt)
+        self._append(name, kind, traj, object_moves)
+
+    def _planned(self, name: str, kind: str, names: Sequence[str], goal: Mapping[str, float], object_pose: TablePose, allow=()) -> None:
+        """A collision-free motion by RRT-Connect (straight when the segment is free)."""
+        self._sync_query(object_pose)
+        start = self._vector(names)
+        end = self._vector(names, goal)
+        result = plan_motion(self.query, names, start, end, allow_object=allow, seed=self.seed, time_limit=self.p.config.motion_time_s, dt=self.dt)
+        if not result.success:
+            raise PlanningFailure(f"no collision-free arm motion for '{name}': {result.reason}")
+        self._append(name, kind, result.trajectory)
+
+    def _through(self, name: str, kind: str, names: Sequence[str], waypoints: np.ndarray, step_time: float, object_moves: bool) -> None:
+        """Constant-rate motion through dense waypoints (a slide or a lift): each step takes at
+        least `step_time` and no joint exceeds its velocity limit."""
+        vmax = velocity_limits(self.robot, names)
+        samples = [waypoints[0]]
+        for a, b in zip(waypoints[:-1], waypoints[1:]):
+            duration = max(step_time, float(np.max(np.abs(b - a) / vmax)))
+            n = max(1, int(np.ceil(duration / self.dt)))
+            samples += [a + (b - a) * k / n for k in range(1, n + 1)]
+        self._append(name, kind, JointTrajectory.from_samples(tuple(names), np.array(samples), self.dt), object_moves)
+
+    def _ik_joint_values(self, side: str, q: Sequence[float]) -> dict[str, float]:
+        return dict(zip(self.robot.ik_joints(side), map(float, q)))
+
+    # -- the phases
+    def build(self, start_pose: TablePose, adapted: AdaptedPreshape | None, slide: SlidePlan | None, grasp: GraspResult,
+              grasp_pose: TablePose) -> list[PlanPhase]:
+        cfg = self.p.config
+        object_pose = start_pose
+        if adapted is not None and slide is not None:
+            sides = [h.side for h in adapted.hands]
+            names = self._joints(sides)
+            template = {k: v for h in adapted.hands for k, v in h.template_hand_q.items()}
+            self._straight("shape preshape", "shape", names, template)
+            start_q = {k: v for h in adapted.hands for k, v in self._ik_joint_values(h.side, h.start_arm_q).items()}
+            self._planned("approach preshape", "approach", names, start_q, object_pose)
+            contact_q = {k: v for h in adapted.hands for k, v in self._ik_joint_values(h.side, h.arm_q).items()}
+            self._straight("reach object", "reach", names, contact_q)
+            pressed = {k: v for h in adapted.hands for k, v in h.hand_q.items()}
+            self._straight("press fingers", "press", names, _squeezed(self.robot, pressed, cfg.squeeze * 0.5))
+            waypoints = np.array([
+                np.concatenate([np.concatenate([slide.arm_paths[s][k], self._vector(self.robot.finger_joints(s))]) for s in sides])
+                for k in range(len(slide.object_poses))
+            ])
+            step = float(np.hypot(slide.object_poses[1].x - slide.object_poses[0].x, slide.object_poses[1].y - slide.object_poses[0].y)) if len(slide.object_poses) > 1 else 0.0
+            self._through("slide", "slide", names, waypoints, max(step / cfg.slide_speed, self.dt), object_moves=True)
+            object_pose = slide.target
+            self._straight("release", "release", names, template)
+            self._retreat(sides, names, object_pose)
+        sides = [h.side for h in grasp.hands]
+        names = self._joints(sides)
+        opened = {k: v for h in grasp.hands for k, v in h.open_hand_q.items()}
+        approach_q = {k: v for h in grasp.hands for k, v in self._ik_joint_values(h.side, h.approach_arm_q).items()}
+        self._planned("to grasp", "transfer", names, {**opened, **approach_q}, object_pose)
+        grasp_q = {k: v for h in grasp.hands for k, v in self._ik_joint_values(h.side, h.arm_q).items()}
+        self._straight("grasp approach", "reach", names, grasp_q)
+        closed = {k: v for h in grasp.hands for k, v in h.hand_q.items()}
+        self._straight("close hand", "close", names, _squeezed(self.robot, closed, cfg.squeeze))
+        self._lift(grasp, names, object_pose)
+        return self.phases
+
+    def _retreat(self, sides: Sequence[str], names: Sequence[str], object_pose: TablePose) -> None:
+        goal = {}
+        self._sync_query(object_pose)
+        for side in sides:
+            palm = self.query.palm_pose(side)
+            back = Pose(palm.pos + np.array([0.0, 0.0, self.p.config.retreat]), palm.rot)
+            result = arm_ik(self.robot, side).solve(back, seed=self._vector(self.robot.ik_joints(side)))
+            if not result.success:
+                raise PlanningFailure(f"the {side} hand cannot retreat from the object after the slide")
+            goal.update(self._ik_joint_values(side, result.q))
+        self._straight("retreat", "retreat", names, goal)
+
+    def _lift(self, grasp: GraspResult, names: Sequence[str], object_pose: TablePose) -> None:
+        """Raise the palm(s) straight up by `lift_height` in 1 cm steps (IK, seeded step to step)."""
+        steps = max(1, int(round(self.p.config.lift_height / 0.01)))
+        self._sync_query(object_pose)
+        palms = {h.side: self.query.palm_pose(h.side) for h in grasp.hands}
+        seeds = {h.side: self._vector(self.robot.ik_joints(h.side)) for h in grasp.hands}
+        fingers = {s: self._vector(self.robot.finger_joints(s)) for s in palms}
+        waypoints = [self._vector(names)]
+        for k in range(1, steps + 1):
+            row = []
+            for side, palm in palms.items():
+                target = Pose(palm.pos + np.array([0.0, 0.0, 0.01 * k]), palm.rot)
+                result = arm_ik(self.robot, side).solve(target, seed=seeds[side], max_iterations=30)
+                if not result.success:
+                    raise PlanningFailure(f"the {side} arm cannot lift the object {0.01 * k:.2f} m")
+                seeds[side] = result.q
+                row.append(np.concatenate([result.q, fingers[side]]))
+            waypoints.append(np.concatenate(row))
+        self._through("lift", "lift", names, np.array(waypoints), 0.01 / 0.05, object_moves=True)
+
+
+def _squeezed(robot, values: Mapping[str, float], amount: float) -> dict[str, float]:
+    """Finger flexion commanded `amount` rad past the planned contact so the position servos press
+    (physics: a servo at its set point exerts no force). Joint limits are applied by the servos."""
+    out = dict(values)
+    for joint, value in values.items():
+        for side in robot.sides:
+            try:
+                local = robot.hand_local_name(side, joint)
+            except KeyError:
+                continue
+            if local[-2:] in ("J2", "J1") and not local.startswith("TH"):
+                out[joint] = value + amount
+            elif local in ("THJ3",):
+                out[joint] = value + amount
+    return out
