@@ -27,3 +27,7 @@ class RobotDescriptionError(PregraspInputError):
 
 class OutputPathError(PregraspInputError):
     """An output path that cannot be written (missing folder, existing file without --force)."""
+
+
+class PlanError(PregraspInputError):
+    """A plan that cannot be executed: unknown joints, non-finite or jumping trajectories, bad phases."""

@@ -1,0 +1,538 @@
+"""Open-loop execution of a plan in MuJoCo physics, recording what the object and the hand did.
+
+A plan is a sequence of `Phase`s, each a `JointTrajectory` over any subset of the scene's
+joints. Execution (`execute`):
+
+1. the robot starts at `initial_q`, the object at `object_pose`; everything is commanded to
+   stay put for `settle_s` so that the object comes to rest on the table (its *resting pose*);
+2. each phase in turn: at every physics step the position servos' `ctrl` is the phase's
+   trajectory, linearly interpolated at the step's end time; joints the phase does not name
+   keep their last command. Actuators are mapped by their target joint; the fingers' coupled
+   distal joints (Shadow Hand J0, driven by J1 through a tendon) have no actuator, so their
+   values in a trajectory are ignored. Commands are clamped to the actuators' ranges;
+3. a hold of `hold_s` with the last command;
+4. optionally the disturbance test: from the state at the end of the hold, push the object
+   with `factor` × its weight along ±x, ±y, ±z, one at a time, for `push_s`, then `relax_s`
+   with no push. The state is **restored** before each push, so the six trials are
+   independent of each other and of their order.
+
+The object is a free body; nothing holds it but contacts. Every phase is recorded every
+`record_dt` (10 ms) and at its end: the object's pose, the acting hand's palm pose, its
+contacts with the object (pads touching, all contacts, total normal force). Execution is
+deterministic: the same inputs give the same record (wall-clock fields aside).
+
+Plans are checked before anything runs (`PlanError`): unknown joints, non-finite values and
+jumps larger than `MAX_JUMP_RAD` within any `JUMP_WINDOW_S` (0.2 rad in 10 ms, i.e. 20 rad/s,
+about ten times the Panda's joint speed limits) inside a trajectory or at the start of a phase.
+"""
+
+from __future__ import annotations
+
+import copy
+import difflib
+import math
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from pregrasp.errors import PlanError
+from pregrasp.motion.trajectory import JointTrajectory
+from pregrasp.sim.physics import DEFAULT_SETTINGS, PhysicsSettings, geom_groups, physics_model
+from pregrasp.world.scene import OBJECT_BODY, Scene, Table, TablePose
+
+PHASE_KINDS = ("approach", "preshape", "close", "squeeze", "slide", "grasp", "lift", "move", "release", "retreat")
+"""Kinds a plan's phase may have; the judge looks at "slide" and "lift" phases."""
+RESERVED_KINDS = ("settle", "hold")
+"""Kinds of the phases execution adds itself."""
+
+MAX_JUMP_RAD = 0.2
+JUMP_WINDOW_S = 0.01
+"""A trajectory may not move a joint more than 0.2 rad within any 10 ms (nor jump 0.2 rad
+between phases): faster commands make the servos saturate and hit like a hammer."""
+
+Observer = Callable[[str, mujoco.MjData], None]
+"""Called with the phase name and the live `MjData` at every recorded sample (e.g. to film it);
+it must not change the data."""
+
+RECORD_DT = 0.01
+"""Recording period (s) of the subsampled trajectories: 10 ms resolves a 0.1 m/s slide to 1 mm."""
+
+CONTACT_FORCE_MIN = 1e-3
+"""Normal force (N) above which a contact counts as touching (margin-only contacts push 0 N)."""
+
+
+# --------------------------------------------------------------------------------------------
+# Plan input
+
+
+@dataclass(frozen=True)
+class Phase:
+    """One phase of a plan: a named, typed joint trajectory for (usually) one hand and arm.
+
+    `side` is the acting hand whose palm and contacts are recorded; None infers it from the
+    joint names (the side with most named joints; "right" if none is named or on a tie)."""
+
+    name: str
+    kind: str
+    trajectory: JointTrajectory
+    side: str | None = None
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not self.name:
+            raise PlanError("Phase.name must be a non-empty string")
+        if self.kind not in PHASE_KINDS:
+            raise PlanError(f"phase '{self.name}': kind '{self.kind}' is not one of {', '.join(PHASE_KINDS)}")
+        if not isinstance(self.trajectory, JointTrajectory):
+            raise PlanError(f"phase '{self.name}': trajectory must be a JointTrajectory")
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"name": self.name, "kind": self.kind, "side": self.side, "trajectory": self.trajectory.to_dict()}
+
+    @staticmethod
+    def from_dict(data: Mapping[str, Any]) -> Phase:
+        """Read `to_dict` output (e.g. from a plan file); bad fields raise `PlanError`."""
+        if not isinstance(data, Mapping):
+            raise PlanError("a phase must be a mapping with name, kind and trajectory")
+        for key in ("name", "kind", "trajectory"):
+            if key not in data:
+                raise PlanError(f"phase: field '{key}' is missing")
+        unknown = sorted(set(data) - {"name", "kind", "trajectory", "side"})
+        if unknown:
+            raise PlanError(f"phase '{data.get('name')}': '{unknown[0]}' is not a known field (known: name, kind, side, trajectory)")
+        try:
+            trajectory = JointTrajectory.from_dict(data["trajectory"])
+        except ValueError as error:
+            raise PlanError(f"phase '{data.get('name')}': {error}") from None
+        return Phase(name=data["name"], kind=data["kind"], trajectory=trajectory, side=data.get("side"))
+
+
+def max_window_change(trajectory: JointTrajectory, window: float = JUMP_WINDOW_S) -> tuple[float, int, float]:
+    """Largest change of any joint over any `window` seconds of a piecewise-linear trajectory:
+    (change in rad, joint index, time it starts). Exact: the extremes of q(t + w) − q(t) lie
+    where t or t + w is a sample time."""
+    times = trajectory.times
+    if trajectory.n_samples < 2:
+        return 0.0, 0, float(times[0])
+    t0, t1 = float(times[0]), float(times[-1])
+    if t1 - t0 <= window:
+        starts = np.array([t0])
+        change = np.abs(trajectory.positions[-1] - trajectory.positions[0])[None, :]
+    else:
+        starts = np.unique(np.clip(np.concatenate([times, times - window]), t0, t1 - window))
+        change = np.abs(trajectory.at(starts + window) - trajectory.at(starts))
+    row, col = np.unravel_index(int(np.argmax(change)), change.shape)
+    return float(change[row, col]), int(col), float(starts[row])
+
+
+@dataclass(frozen=True)
+class _Compiled:
+    """A validated phase, ready to run: command columns and the acting side."""
+
+    phase: Phase
+    columns: np.ndarray  # indices into scene.joint_names
+    side: str
+
+
+def _side_of(scene: Scene, phase: Phase) -> str:
+    sides = scene.robot.sides
+    if phase.side is not None:
+        if phase.side not in sides:
+            raise PlanError(f"phase '{phase.name}': side '{phase.side}' is not one of {', '.join(sides)}")
+        return phase.side
+    counts = {s: sum(n.startswith(f"{s}/") for n in phase.trajectory.joint_names) for s in sides}
+    best = max(counts.values())
+    if best == 0:
+        return "right" if "right" in sides else sides[0]
+    winners = [s for s in sides if counts[s] == best]
+    return "right" if "right" in winners else winners[0]
+
+
+def validate_plan(scene: Scene, phases: Sequence[Phase], initial_q: np.ndarray) -> tuple[_Compiled, ...]:
+    """Check a plan against a scene before anything runs; raise `PlanError` naming the problem."""
+    if isinstance(phases, Phase) or not isinstance(phases, Sequence) or not phases:
+        raise PlanError("a plan needs a non-empty list of phases")
+    n = len(scene.joint_names)
+    q0 = np.asarray(initial_q, dtype=float)
+    if q0.shape != (n,):
+        raise PlanError(f"initial_q must have one value per scene joint ({n}), not shape {q0.shape}")
+    if not np.all(np.isfinite(q0)):
+        bad = int(np.argmin(np.isfinite(q0)))
+        raise PlanError(f"initial_q: joint '{scene.joint_names[bad]}' is {q0[bad]}")
+    index = {name: i for i, name in enumerate(scene.joint_names)}
+    command = q0.copy()
+    compiled = []
+    for k, phase in enumerate(phases):
+        if not isinstance(phase, Phase):
+            raise PlanError(f"plan item {k} is not a Phase")
+        traj = phase.trajectory
+        for name in traj.joint_names:
+            if name not in index:
+                near = difflib.get_close_matches(name, scene.joint_names, n=1)
+                hint = f"; did you mean '{near[0]}'?" if near else ""
+                raise PlanError(f"phase '{phase.name}': joint '{name}' is not in the scene{hint}")
+        positions = np.asarray(traj.positions, dtype=float)
+        if not np.all(np.isfinite(positions)) or not np.all(np.isfinite(traj.times)):
+            row, col = np.argwhere(~np.isfinite(positions))[0] if not np.all(np.isfinite(positions)) else (0, 0)
+            raise PlanError(f"phase '{phase.name}': joint '{traj.joint_names[col]}' is not finite at sample {row}")
+        change, col, at = max_window_change(traj)
+        if change > MAX_JUMP_RAD + 1e-12:
+            raise PlanError(
+                f"phase '{phase.name}': joint '{traj.joint_names[col]}' moves {change:.3g} rad within "
+                f"{JUMP_WINDOW_S * 1e3:.0f} ms at t = {at:.3f} s (limit {MAX_JUMP_RAD} rad); retime the trajectory"
+            )
+        columns = np.array([index[name] for name in traj.joint_names], dtype=int)
+        gap = np.abs(positions[0] - command[columns])
+        j = int(np.argmax(gap))
+        if gap[j] > MAX_JUMP_RAD + 1e-12:
+            raise PlanError(
+                f"phase '{phase.name}': joint '{traj.joint_names[j]}' starts {gap[j]:.3g} rad away from its "
+                f"previous command (limit {MAX_JUMP_RAD} rad); start each phase where the last one ended"
+            )
+        command[columns] = positions[-1]
+        compiled.append(_Compiled(phase=phase, columns=columns, side=_side_of(scene, phase)))
+    return tuple(compiled)
+
+
+# --------------------------------------------------------------------------------------------
+# Records
+
+
+def _frozen(array: Any, dtype: type = float) -> np.ndarray:
+    out = np.array(array, dtype=dtype, copy=True)
+    out.setflags(write=False)
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class PhaseRecord:
+    """What happened during one phase, sampled every `RECORD_DT` and at the phase's end.
+
+    Poses are (x, y, z, qw, qx, qy, qz) rows in the world frame: the object's frame (its
+    bounding-box centre) and the acting hand's palm body. Contacts are between the acting hand
+    and the object: `pad_contacts` counts the distal pads pushing on it, `hand_contacts` all
+    its touching contacts, `normal_force` their summed normal force (N, `mj_contactForce`).
+    """
+
+    name: str
+    kind: str
+    side: str
+    t_start: float  # simulated time, s
+    t_end: float
+    wall_s: float
+    times: np.ndarray
+    object_pose: np.ndarray  # (k, 7)
+    palm_pose: np.ndarray  # (k, 7)
+    pad_contacts: np.ndarray  # (k,) int
+    hand_contacts: np.ndarray  # (k,) int
+    normal_force: np.ndarray  # (k,)
+
+    @property
+    def object_final(self) -> np.ndarray:
+        return self.object_pose[-1].copy()
+
+    @property
+    def palm_final(self) -> np.ndarray:
+        return self.palm_pose[-1].copy()
+
+    @property
+    def sim_s(self) -> float:
+        return self.t_end - self.t_start
+
+
+@dataclass(frozen=True)
+class DisturbanceTrial:
+    """One push of the held object: `force_n` along `direction` for `push_s`, then `relax_s` free.
+
+    Displacements are of the object's centre of mass from where it was when the push began;
+    rotations are the angle of its rotation since then (rad); `max_*` over push and relax."""
+
+    direction: str  # "+x", "-x", "+y", "-y", "+z", "-z"
+    force_n: float
+    push_s: float
+    relax_s: float
+    max_displacement_m: float
+    max_rotation_rad: float
+    final_displacement_m: float
+    final_rotation_rad: float
+    final_hand_contacts: int
+
+
+@dataclass(frozen=True, eq=False)
+class ExecutionRecord:
+    """The outcome of executing a plan (`execute`)."""
+
+    settle: PhaseRecord
+    phases: tuple[PhaseRecord, ...]
+    hold: PhaseRecord
+    disturbances: tuple[DisturbanceTrial, ...]
+    disturbance_skipped: str | None  # why no pushes were made (None: they were, or not asked)
+    rest_pose: np.ndarray  # (7,) object pose after settling
+    object_mass: float
+    object_extents: np.ndarray  # (3,)
+    table: Table
+    settings: PhysicsSettings
+    sim_s: float
+    wall_s: float
+    wall_s_disturbance: float
+
+    @property
+    def final_pose(self) -> np.ndarray:
+        """The object's pose at the end of the hold."""
+        return self.hold.object_final
+
+    def phases_of_kind(self, kind: str) -> tuple[PhaseRecord, ...]:
+        return tuple(p for p in self.phases if p.kind == kind)
+
+
+# --------------------------------------------------------------------------------------------
+# Execution
+
+
+@dataclass(frozen=True)
+class Disturbance:
+    """The push test (DESIGN.md, after recent dexterous-grasp benchmarks)."""
+
+    factor: float = 10.0  # × the object's weight
+    push_s: float = 0.5
+    relax_s: float = 0.2
+    min_clearance_m: float = 0.02  # pushes are made only if the object is this far above its rest height
+
+
+DIRECTIONS: tuple[tuple[str, tuple[float, float, float]], ...] = (
+    ("+x", (1.0, 0.0, 0.0)), ("-x", (-1.0, 0.0, 0.0)),
+    ("+y", (0.0, 1.0, 0.0)), ("-y", (0.0, -1.0, 0.0)),
+    ("+z", (0.0, 0.0, 1.0)), ("-z", (0.0, 0.0, -1.0)),
+)
+
+
+@dataclass
+class _Runner:
+    """Steps one `MjData` and samples it; all MuJoCo state of an execution lives here."""
+
+    scene: Scene
+    model: mujoco.MjModel
+    data: mujoco.MjData
+    actuator_columns: np.ndarray  # per actuator: index into scene.joint_names
+    command: np.ndarray  # per scene joint
+    record_every: int
+    object_body: int
+    object_qpos: slice
+    palm_body: dict[str, int]
+    hand_mask: dict[str, np.ndarray]  # per side: bool over geoms
+    pad_mask: dict[str, np.ndarray]
+    object_mask: np.ndarray
+    table_geoms: frozenset[int]
+    observer: Observer | None = None
+    _force: np.ndarray = field(default_factory=lambda: np.zeros(6))
+
+    def apply_command(self) -> None:
+        self.data.ctrl[:] = self.command[self.actuator_columns]
+
+    def contacts(self, side: str) -> tuple[int, int, float]:
+        """(pads touching, hand contacts touching, total normal force) between `side` and the object."""
+        d = self.data
+        if d.ncon == 0:
+            return 0, 0, 0.0
+        geoms = d.contact.geom[: d.ncon]
+        hand, pad, obj = self.hand_mask[side], self.pad_mask[side], self.object_mask
+        g1, g2 = geoms[:, 0], geoms[:, 1]
+        mask = (hand[g1] & obj[g2]) | (obj[g1] & hand[g2])
+        pads: set[int] = set()
+        touching = 0
+        total = 0.0
+        for i in np.nonzero(mask)[0]:
+            mujoco.mj_contactForce(self.model, d, int(i), self._force)
+            normal = float(self._force[0])
+            if normal <= CONTACT_FORCE_MIN:
+                continue
+            touching += 1
+            total += normal
+            for g in (int(g1[i]), int(g2[i])):
+                if pad[g]:
+                    pads.add(g)
+        return len(pads), touching, total
+
+    def object_on_table(self) -> bool:
+        d = self.data
+        geoms = d.contact.geom[: d.ncon]
+        for g1, g2 in geoms:
+            if (self.object_mask[g1] and g2 in self.table_geoms) or (self.object_mask[g2] and g1 in self.table_geoms):
+                return True
+        return False
+
+    def sample(self, side: str) -> tuple[float, np.ndarray, np.ndarray, int, int, float]:
+        d = self.data
+        palm = self.palm_body[side]
+        obj = d.qpos[self.object_qpos].copy()
+        palm_pose = np.concatenate([d.xpos[palm], d.xquat[palm]])
+        pads, touching, force = self.contacts(side)
+        return float(d.time), obj, palm_pose, pads, touching, force
+
+    def run(self, name: str, kind: str, side: str, steps: int,
+            targets: np.ndarray | None = None, columns: np.ndarray | None = None) -> PhaseRecord:
+        """Step `steps` times; before step k set the command of `columns` to `targets[k]`."""
+        wall = time.perf_counter()
+        t_start = float(self.data.time)
+        rows = [self.sample(side)]
+        for k in range(steps):
+            if targets is not None:
+                self.command[columns] = targets[k]
+                self.apply_command()
+            mujoco.mj_step(self.model, self.data)
+            if (k + 1) % self.record_every == 0 or k == steps - 1:
+                rows.append(self.sample(side))
+                if self.observer is not None:
+                    self.observer(name, self.data)
+        times, objs, palms, pads, touching, forces = zip(*rows)
+        return PhaseRecord(
+            name=name, kind=kind, side=side, t_start=t_start, t_end=float(self.data.time),
+            wall_s=time.perf_counter() - wall,
+            times=_frozen(times), object_pose=_frozen(objs), palm_pose=_frozen(palms),
+            pad_contacts=_frozen(pads, int), hand_contacts=_frozen(touching, int), normal_force=_frozen(forces),
+        )
+
+
+def _make_runner(scene: Scene, model: mujoco.MjModel, initial_q: np.ndarray, object_qpos: np.ndarray,
+                 observer: Observer | None) -> _Runner:
+    m = model
+    index = {name: i for i, name in enumerate(scene.joint_names)}
+    columns = []
+    for a in range(m.nu):
+        if m.actuator_trntype[a] != mujoco.mjtTrn.mjTRN_JOINT:
+            raise PlanError(f"actuator '{m.actuator(a).name}' does not drive a joint; execution supports joint servos only")
+        joint = m.joint(int(m.actuator_trnid[a, 0])).name
+        columns.append(index[joint])
+    data = mujoco.MjData(m)
+    data.qpos[scene.qpos_index] = initial_q
+    data.qpos[scene.object_qpos] = object_qpos
+    mujoco.mj_forward(m, data)
+    groups = geom_groups(scene)
+    hand_mask, pad_mask = {}, {}
+    for side in scene.robot.sides:
+        hand_mask[side] = np.zeros(m.ngeom, dtype=bool)
+        hand_mask[side][list(groups.hand[side])] = True
+        pad_mask[side] = np.zeros(m.ngeom, dtype=bool)
+        pad_mask[side][list(groups.pads[side].values())] = True
+    object_mask = np.zeros(m.ngeom, dtype=bool)
+    object_mask[list(groups.object)] = True
+    runner = _Runner(
+        scene=scene, model=m, data=data, actuator_columns=np.array(columns, dtype=int),
+        command=np.array(initial_q, dtype=float), record_every=max(1, round(RECORD_DT / m.opt.timestep)),
+        object_body=m.body(OBJECT_BODY).id, object_qpos=scene.object_qpos,
+        palm_body={s: m.body(scene.robot.palm_body(s)).id for s in scene.robot.sides},
+        hand_mask=hand_mask, pad_mask=pad_mask, object_mask=object_mask, table_geoms=frozenset(groups.table),
+        observer=observer,
+    )
+    runner.apply_command()
+    return runner
+
+
+def _rotation_angle(q0: np.ndarray, q1: np.ndarray) -> float:
+    """Angle (rad) of the rotation taking unit quaternion q0 to q1."""
+    dot = abs(float(np.dot(q0, q1)))
+    return 2.0 * math.acos(min(1.0, dot))
+
+
+def _push(runner: _Runner, snapshot: mujoco.MjData, label: str, direction: np.ndarray, force: float,
+          spec: Disturbance, side: str) -> DisturbanceTrial:
+    runner.data = copy.copy(snapshot)
+    d, m = runner.data, runner.model
+    body = runner.object_body
+    p0, q0 = d.xipos[body].copy(), d.xquat[body].copy()
+    push_steps = round(spec.push_s / m.opt.timestep)
+    relax_steps = round(spec.relax_s / m.opt.timestep)
+    max_disp = max_rot = 0.0
+    for k in range(push_steps + relax_steps):
+        d.xfrc_applied[body, :3] = force * direction if k < push_steps else 0.0
+        mujoco.mj_step(m, d)
+        if (k + 1) % runner.record_every == 0:
+            max_disp = max(max_disp, float(np.linalg.norm(d.xipos[body] - p0)))
+            max_rot = max(max_rot, _rotation_angle(q0, d.xquat[body]))
+    d.xfrc_applied[body, :3] = 0.0
+    final_disp = float(np.linalg.norm(d.xipos[body] - p0))
+    final_rot = _rotation_angle(q0, d.xquat[body])
+    _, touching, _ = runner.contacts(side)
+    return DisturbanceTrial(
+        direction=label, force_n=force, push_s=spec.push_s, relax_s=spec.relax_s,
+        max_displacement_m=max(max_disp, final_disp), max_rotation_rad=max(max_rot, final_rot),
+        final_displacement_m=final_disp, final_rotation_rad=final_rot, final_hand_contacts=touching,
+    )
+
+
+def execute(
+    scene: Scene,
+    phases: Sequence[Phase],
+    initial_q: np.ndarray,
+    object_pose: TablePose | np.ndarray,
+    *,
+    settle_s: float = 0.3,
+    hold_s: float = 2.0,
+    disturbance: Disturbance | None = Disturbance(),
+    settings: PhysicsSettings = DEFAULT_SETTINGS,
+    observer: Observer | None = None,
+) -> ExecutionRecord:
+    """Execute `phases` open-loop from `initial_q` (all scene joints, `scene.joint_names` order)
+    with the object at `object_pose`; see the module docstring. `disturbance=None` skips the
+    push test; `observer` sees every recorded sample (not the pushes). Raises `PlanError` for a plan that cannot run, before stepping anything."""
+    if scene.object is None or scene.object_qpos is None:
+        raise PlanError("the scene has no object to act on")
+    compiled = validate_plan(scene, phases, initial_q)
+    for label, value in (("settle_s", settle_s), ("hold_s", hold_s)):
+        if not (math.isfinite(value) and 0.0 <= value <= 60.0):
+            raise PlanError(f"{label} must be between 0 and 60 s, not {value}")
+    if isinstance(object_pose, TablePose):
+        object_qpos = scene.object_pose_qpos(object_pose)
+    else:
+        object_qpos = np.asarray(object_pose, dtype=float)
+        if object_qpos.shape != (7,) or not np.all(np.isfinite(object_qpos)):
+            raise PlanError("object_pose must be a TablePose or a finite (x, y, z, qw, qx, qy, qz) vector")
+        object_qpos = object_qpos.copy()
+        object_qpos[3:] /= np.linalg.norm(object_qpos[3:])
+
+    wall = time.perf_counter()
+    model = physics_model(scene, settings)
+    dt = model.opt.timestep
+    runner = _make_runner(scene, model, np.asarray(initial_q, dtype=float), object_qpos, observer)
+    first_side = compiled[0].side
+    settle = runner.run("settle", "settle", first_side, round(settle_s / dt))
+    records = []
+    for item in compiled:
+        traj = item.phase.trajectory
+        steps = round(traj.duration / dt)
+        times = traj.start_time + dt * np.arange(1, steps + 1)
+        targets = traj.at(times) if steps else None
+        if steps == 0:  # a single sample: a new command, no time
+            runner.command[item.columns] = traj.positions[-1]
+            runner.apply_command()
+        records.append(runner.run(item.phase.name, item.phase.kind, item.side, steps, targets, item.columns))
+    last_side = compiled[-1].side
+    hold = runner.run("hold", "hold", last_side, round(hold_s / dt))
+    sim_s = float(runner.data.time)
+    wall_s = time.perf_counter() - wall
+
+    trials: list[DisturbanceTrial] = []
+    skipped: str | None = None
+    wall_disturbance = time.perf_counter()
+    if disturbance is not None:
+        rest_z = float(settle.object_final[2])
+        height = float(runner.data.qpos[scene.object_qpos][2]) - rest_z
+        if height < disturbance.min_clearance_m or runner.object_on_table():
+            skipped = f"the object is not held off the table at the end of the hold (height {height:.3f} m above rest)"
+        else:
+            runner.observer = None
+            snapshot = copy.copy(runner.data)
+            weight = float(scene.object.mass) * float(np.linalg.norm(model.opt.gravity))
+            for label, direction in DIRECTIONS:
+                trials.append(_push(runner, snapshot, label, np.array(direction), disturbance.factor * weight,
+                                    disturbance, last_side))
+    wall_disturbance = time.perf_counter() - wall_disturbance
+    return ExecutionRecord(
+        settle=settle, phases=tuple(records), hold=hold, disturbances=tuple(trials), disturbance_skipped=skipped,
+        rest_pose=_frozen(settle.object_final), object_mass=float(scene.object.mass),
+        object_extents=_frozen(scene.object.extents), table=scene.table, settings=settings,
+        sim_s=sim_s, wall_s=wall_s, wall_s_disturbance=wall_disturbance,
+    )

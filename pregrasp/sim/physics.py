@@ -1,0 +1,197 @@
+"""Contact and solver settings for executing plans in physics, applied to a copy of a scene's model.
+
+The planning scene (`pregrasp.world.scene`) is built for kinematics; executing a plan needs a
+contact model in which a hand can press, drag and hold objects. `physics_model(scene)` returns a
+copy of the scene's compiled model with the settings of `PhysicsSettings` written into its
+`MjModel` fields (no recompilation: the copy is made once per scene and settings and cached).
+
+What the settings do and why (numbers seen in MuJoCo 4.0.1, DESIGN.md "Facts seen in MuJoCo"
+and the measurements in `pregrasp/sim/README` of this package's tests):
+
+* Friction. The paper assumes the fingers grip better than the table: the hand's geoms get
+  μ = 1.0 (rubber-like pads), the table–object pair keeps the object's own sliding friction
+  (0.4 by default). MuJoCo combines two geoms' friction by taking the larger, so every
+  hand–object contact gets the hand's 1.0. No `priority` is set anywhere: a priority geom's
+  friction would be copied onto the hand's contacts too and spoil slides.
+* Elliptic friction cones and impratio 10: friction that is as hard as the normal direction
+  (with pyramidal cones and impratio 1 the pads slipped 174 mm over a 237 mm drag).
+* Soft-finger pads: the distal pads get condim 6 (sliding, torsional and rolling friction). A
+  capsule tip touches a flat face at one point; without torsional and rolling friction a pinch
+  of two such points cannot resist torque about the line through them, and a pinched CD pivots.
+  The torsional and rolling coefficients (m) stand for the pad's contact patch: a soft
+  fingertip pressed with a few newtons touches over a disc of radius ~5 mm, which resists a
+  torque up to about μ·N·(2/3)·a ≈ 3 mm × N about the normal, and tipping up to about N·a/2.
+* Stiff contacts (solref 4 ms, critically damped; solimp 0.95 → 0.99 over 1 mm) on the hand,
+  the table and the object alike. With the default 20 ms / 0.9–0.95 a fingertip pressing a
+  1.2 mm CD sank ~0.9 mm into it and touched the table through it; the penetration at rest
+  scales with (1 − d)·τ², so these values make it ~30 × smaller (tens of µm).
+* Time step 1 ms with the implicit-in-velocity integrator (implicitfast): the contact time
+  constant must be at least twice the step (MuJoCo's stability rule), and at ≤ 0.1 m/s a pad
+  moves ≤ 0.1 mm per step — under a tenth of a 0.76 mm card. implicitfast integrates the
+  servos' gain and the joint damping implicitly, so the arm's kp 870 / damping 100 servos and
+  the fingers' light links stay stable.
+* Newton solver, 100 iterations, tolerance 1e-8, warm start on: converged contact forces
+  each step (a pinch is a stiff, coupled problem; an unconverged one leaks as slip).
+"""
+
+from __future__ import annotations
+
+import copy
+import threading
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from pregrasp.world.scene import OBJECT_BODY, TABLE_GEOM, Scene
+
+_INTEGRATORS = {
+    "euler": mujoco.mjtIntegrator.mjINT_EULER,
+    "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
+    "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
+    "rk4": mujoco.mjtIntegrator.mjINT_RK4,
+}
+
+
+@dataclass(frozen=True)
+class PhysicsSettings:
+    """Contact and solver settings for execution (see the module docstring for each value)."""
+
+    timestep: float = 0.001
+    """s; ≤ half the contact time constant, ≤ 0.1 mm of pad travel per step at 0.1 m/s."""
+    integrator: str = "implicitfast"
+    """Implicit in the servo gains and joint damping: stable with stiff position servos."""
+    impratio: float = 10.0
+    """Friction-to-normal impedance ratio: 10 made a dragged CD slip ~4 mm instead of 174 mm."""
+    iterations: int = 100
+    ls_iterations: int = 50
+    tolerance: float = 1e-8
+    noslip_iterations: int = 0
+    """The no-slip post-pass (0 = off); off by default: the cone settings hold pads without it."""
+    hand_friction: tuple[float, float, float] = (1.0, 0.005, 0.0001)
+    """Sliding μ, torsional (m) and rolling (m) friction of every hand collision geom."""
+    pad_condim: int = 6
+    """Contact dimension of the distal pads: 6 = sliding + torsional + rolling (soft finger)."""
+    pad_friction: tuple[float, float, float] = (1.0, 0.005, 0.002)
+    """Pads: μ 1.0; torsion 5 mm ≈ (2/3)·μ·a and rolling 2 mm for a ~7.5 mm contact patch."""
+    solref: tuple[float, float] = (0.004, 1.0)
+    """Contact time constant (s) and damping ratio on hand, table and object geoms and pairs."""
+    solimp: tuple[float, float, float, float, float] = (0.95, 0.99, 0.001, 0.5, 2.0)
+    """Impedance 0.95 at contact rising to 0.99 at 1 mm penetration."""
+    table_object_friction: float | None = None
+    """Override of the table–object sliding μ (None: the object's own friction from the scene)."""
+
+    def __post_init__(self) -> None:
+        if not (self.timestep > 0.0 and self.timestep <= 0.01):
+            raise ValueError(f"PhysicsSettings.timestep must be in (0, 0.01] s, not {self.timestep}")
+        if self.integrator not in _INTEGRATORS:
+            raise ValueError(f"PhysicsSettings.integrator must be one of {', '.join(_INTEGRATORS)}")
+        if self.pad_condim not in (1, 3, 4, 6):
+            raise ValueError("PhysicsSettings.pad_condim must be 1, 3, 4 or 6")
+        if self.solref[0] > 0 and self.solref[0] < 2 * self.timestep:
+            raise ValueError(
+                f"PhysicsSettings.solref time constant {self.solref[0]} s is less than twice the time step "
+                f"{self.timestep} s; MuJoCo's contacts go unstable there"
+            )
+
+
+DEFAULT_SETTINGS = PhysicsSettings()
+
+
+@dataclass(frozen=True)
+class GeomGroups:
+    """Collision geoms of a physics model by role (ids)."""
+
+    table: tuple[int, ...]
+    object: tuple[int, ...]
+    hand: dict[str, tuple[int, ...]]  # by side: every collision geom of the hand
+    pads: dict[str, dict[str, int]]  # by side and finger: the distal pad geom
+
+
+def geom_groups(scene: Scene) -> GeomGroups:
+    """The table-top, object, hand and pad geoms of a scene."""
+    m = scene.model
+    robot = scene.robot
+    hand: dict[str, tuple[int, ...]] = {}
+    pads: dict[str, dict[str, int]] = {}
+    for side in robot.sides:
+        root = m.body(f"{side}/hand/{robot.description.hand.root_body}").id
+        ids = []
+        for g in range(m.ngeom):
+            if not (m.geom_contype[g] or m.geom_conaffinity[g]):
+                continue
+            b = int(m.geom_bodyid[g])
+            while b not in (0, root):
+                b = int(m.body_parentid[b])
+            if b == root:
+                ids.append(g)
+        hand[side] = tuple(ids)
+        pads[side] = {finger: m.geom(name).id for finger, name in robot.distal_geoms(side).items()}
+    obj_body = m.body(OBJECT_BODY).id if scene.object is not None else -1
+    objects = tuple(int(g) for g in np.nonzero(m.geom_bodyid == obj_body)[0]) if obj_body >= 0 else ()
+    return GeomGroups(table=(m.geom(TABLE_GEOM).id,), object=objects, hand=hand, pads=pads)
+
+
+def apply_settings(model: mujoco.MjModel, scene: Scene, settings: PhysicsSettings) -> None:
+    """Write `settings` into `model` (a copy of `scene.model`) in place."""
+    opt = model.opt
+    opt.timestep = settings.timestep
+    opt.integrator = _INTEGRATORS[settings.integrator]
+    opt.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
+    opt.impratio = settings.impratio
+    opt.solver = mujoco.mjtSolver.mjSOL_NEWTON
+    opt.iterations = settings.iterations
+    opt.ls_iterations = settings.ls_iterations
+    opt.tolerance = settings.tolerance
+    opt.noslip_iterations = settings.noslip_iterations
+    groups = geom_groups(scene)
+    stiff = [*groups.table, *groups.object, *(g for ids in groups.hand.values() for g in ids)]
+    for g in stiff:
+        model.geom_solref[g] = settings.solref
+        model.geom_solimp[g] = settings.solimp
+        model.geom_priority[g] = 0
+    for ids in groups.hand.values():
+        for g in ids:
+            model.geom_friction[g] = settings.hand_friction
+    for pads in groups.pads.values():
+        for g in pads.values():
+            model.geom_friction[g] = settings.pad_friction
+            model.geom_condim[g] = settings.pad_condim
+    # MuJoCo takes the larger condim and the larger of each friction coefficient of two geoms:
+    # the object's geoms are made point contacts with no torsional or rolling friction of their
+    # own, so that the hand decides those (its table contact is the explicit pair below).
+    for g in groups.object:
+        model.geom_condim[g] = 3
+        model.geom_friction[g, 1:] = 0.0
+    # The table–object pairs (one per convex part): stiff like the geoms, the object's friction.
+    object_geoms = set(groups.object)
+    for p in range(model.npair):
+        if int(model.pair_geom1[p]) in object_geoms or int(model.pair_geom2[p]) in object_geoms:
+            model.pair_solref[p] = settings.solref
+            model.pair_solimp[p] = settings.solimp
+            if settings.table_object_friction is not None:
+                mu = settings.table_object_friction
+                model.pair_friction[p, :2] = mu
+
+
+_cache: dict[tuple[int, PhysicsSettings], tuple[Scene, mujoco.MjModel]] = {}
+_cache_lock = threading.Lock()
+_CACHE_SIZE = 16
+
+
+def physics_model(scene: Scene, settings: PhysicsSettings = DEFAULT_SETTINGS) -> mujoco.MjModel:
+    """The scene's model with execution settings (a cached copy; the scene's own model is untouched).
+
+    Treat the returned model as read-only: it is shared by every execution of this scene."""
+    key = (id(scene), settings)
+    with _cache_lock:
+        hit = _cache.get(key)
+        if hit is not None and hit[0] is scene:
+            return hit[1]
+    model = copy.copy(scene.model)
+    apply_settings(model, scene, settings)
+    with _cache_lock:
+        if len(_cache) >= _CACHE_SIZE:
+            _cache.pop(next(iter(_cache)))
+        _cache[key] = (scene, model)  # the scene is kept alive so that its id is not reused
+    return model

@@ -1,0 +1,281 @@
+"""Hand-built reference plans for checking execution and the judge on real grasps.
+
+A reference grasp is built kinematically, step by step, the way a careful person would:
+
+1. the palm is put by arm IK at a pose around the object (`grasp_offset` from the object's
+   centre, rotation `palm_rot`), reached along a straight line from `approach_distance` away;
+2. each finger closes along a path in its joint space (a polyline of waypoints from open to
+   closed); the contact configuration is the first point on the path where any link of the
+   finger touches the object (scan + bisection on the signed distance, to 0.2 mm);
+3. a squeeze: each finger is commanded `squeeze_rad` further along the last segment of its
+   path (largest joint change), so that its position servo presses on the object;
+4. a straight vertical lift of `lift_m` (IK along the line), the fingers holding the squeeze.
+
+`top_pinch_grasp` is the fixture used in the tests: the library's stapler (0.4 kg,
+20 × 4 × 6 cm) standing across the hand's path, taken from above with the four fingers on its
+far face and the thumb on its near face — the Shadow Hand's thumb opposes the fingers at
+5–7 cm below the palm, so the stapler is held in front of the palm, not against it.
+
+These are fixtures, not planner output: they show how a plan is put together and what the
+physics does with it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from pregrasp.motion.trajectory import JointTrajectory
+from pregrasp.sim.execute import Phase
+from pregrasp.world.kinematics import ArmIK, FingerChain, Pose, SceneQuery, arm_ik, finger_chains
+from pregrasp.world.scene import Scene, TablePose
+
+PALM_DOWN_FINGERS_FORWARD = np.column_stack([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])
+"""Palm frame columns in the world: thumb side (x) to the left, back of the hand (y) up so the
+palm faces down, fingers (z) forward."""
+
+FingerPath = Sequence[Mapping[str, float]]
+"""Waypoints of one finger's hand-local joints (e.g. {"FFJ2": 0.5, "FFJ1": 0.1}); joints a
+waypoint does not name keep 0 (J0 followers are set from their J1 leaders)."""
+
+
+@dataclass(frozen=True)
+class FingerClosure:
+    """Where a finger's closing path first touched the object."""
+
+    finger: str
+    touched: bool
+    path_fraction: float  # along the whole path, 0..1
+    distance: float  # signed distance at the contact configuration, m
+    link: str  # the finger's collision geom nearest the object there
+    path: tuple[np.ndarray, ...]  # the closing path's points (chain joint values)
+    contact_q: Mapping[str, float]  # model joint names
+    squeeze_q: Mapping[str, float]
+
+
+@dataclass(frozen=True)
+class ReferencePlan:
+    """A plan with its start state and what was built kinematically."""
+
+    phases: tuple[Phase, ...]
+    initial_q: np.ndarray
+    object_pose: TablePose
+    grasp_palm: Pose
+    closures: tuple[FingerClosure, ...]
+
+    @property
+    def n_touching(self) -> int:
+        return sum(c.touched for c in self.closures)
+
+
+def _line_ik(ik: ArmIK, start: Pose, end: Pose, seed: np.ndarray, n: int) -> np.ndarray:
+    """IK along the straight line from `start` to `end` (same rotation): (n + 1, k) joint values."""
+    rows = [seed]
+    q = seed
+    for s in np.linspace(0.0, 1.0, n + 1)[1:]:
+        target = Pose(start.pos + s * (end.pos - start.pos), end.rot)
+        result = ik.solve(target, seed=q, max_iterations=80)
+        if not result.success:
+            raise RuntimeError(f"reference plan: IK failed along the line at s = {s:.2f} ({result.position_error:.2e} m)")
+        q = result.q
+        rows.append(q)
+    return np.array(rows)
+
+
+def smooth_trajectory(names: Sequence[str], rows: np.ndarray, duration: float) -> JointTrajectory:
+    """Waypoints `rows` spread over `duration` with a cosine time law (zero speed at both ends)."""
+    s = np.linspace(0.0, 1.0, len(rows))
+    times = duration * np.arccos(1.0 - 2.0 * s) / np.pi  # s(t) = (1 − cos(πt/T)) / 2
+    return JointTrajectory(tuple(names), times, np.asarray(rows, dtype=float))
+
+
+def _chain_values(scene: Scene, chain: FingerChain, waypoint: Mapping[str, float]) -> np.ndarray:
+    local = [scene.robot.hand_local_name(chain.side, j) for j in chain.joints]
+    unknown = set(waypoint) - set(local)
+    if unknown:
+        raise ValueError(f"finger '{chain.name}': waypoint names joints {sorted(unknown)} not in the chain")
+    raw = np.array([waypoint.get(n, 0.0) for n in local])
+    return chain.expand(raw[chain.free])
+
+
+def _chain_distance(query: SceneQuery, chain: FingerChain, q: np.ndarray) -> float:
+    """Smallest signed distance from any link of the chain (at `q`) to the object."""
+    return _nearest_link(query, chain, q)[0]
+
+
+def _nearest_link(query: SceneQuery, chain: FingerChain, q: np.ndarray) -> tuple[float, int]:
+    query.set_qpos(chain.qpos, q)
+    return min((query.geom_distance(g, 0.1)[0], g) for g in chain.geoms)
+
+
+def path_at(points: Sequence[np.ndarray], u: float) -> tuple[np.ndarray, int]:
+    """The point a fraction `u` (0..1, by max-norm length) along a polyline, and its segment."""
+    lengths = [float(np.max(np.abs(b - a))) for a, b in zip(points, points[1:])]
+    target = min(max(u, 0.0), 1.0) * sum(lengths)
+    for i, length in enumerate(lengths):
+        if target <= length or i == len(lengths) - 1:
+            f = 0.0 if length == 0 else min(1.0, target / length)
+            return points[i] + f * (points[i + 1] - points[i]), i
+        target -= length
+    raise ValueError("a path needs at least two points")
+
+
+def close_finger(
+    query: SceneQuery, scene: Scene, chain: FingerChain, path: FingerPath, squeeze_rad: float,
+    tolerance: float = 2e-4, scan_step: float = 0.02,
+) -> FingerClosure:
+    """Move `chain` along `path` until a link touches the object (see the module docstring)."""
+    points = tuple(_chain_values(scene, chain, w) for w in path)
+    if len(points) < 2:
+        raise ValueError(f"finger '{chain.name}': a closing path needs at least two waypoints")
+    total = sum(float(np.max(np.abs(b - a))) for a, b in zip(points, points[1:]))
+    if _chain_distance(query, chain, points[0]) <= 0.0:
+        raise ValueError(f"finger '{chain.name}': the path starts inside the object")
+    step = scan_step / max(total, 1e-9)
+    lo, hi = 0.0, None
+    for u in np.arange(step, 1.0 + step, step):
+        u = min(float(u), 1.0)
+        if _chain_distance(query, chain, path_at(points, u)[0]) <= 0.0:
+            hi = u
+            break
+        lo = u
+    if hi is not None:
+        while (hi - lo) * total > 1e-4:
+            mid = 0.5 * (lo + hi)
+            if _chain_distance(query, chain, path_at(points, mid)[0]) <= 0.0:
+                hi = mid
+            else:
+                lo = mid
+    fraction = lo if hi is not None else 1.0
+    contact, segment = path_at(points, fraction)
+    dist, link = _nearest_link(query, chain, contact)
+    direction = points[segment + 1] - points[segment]
+    peak = float(np.max(np.abs(direction)))
+    squeeze = contact + squeeze_rad * direction / peak if peak > 0 else contact
+    squeeze = np.clip(squeeze, chain.limits[:, 0], chain.limits[:, 1])
+    query.set_qpos(chain.qpos, contact)
+    return FingerClosure(
+        finger=chain.name, touched=hi is not None and dist <= tolerance, path_fraction=fraction, distance=dist,
+        link=scene.model.geom(link).name,
+        path=points, contact_q=dict(zip(chain.joints, (float(v) for v in contact))),
+        squeeze_q=dict(zip(chain.joints, (float(v) for v in squeeze))),
+    )
+
+
+def grasp_plan(
+    scene: Scene,
+    object_pose: TablePose,
+    *,
+    palm_rot: np.ndarray,
+    grasp_offset: Sequence[float],
+    approach: Sequence[float],
+    finger_paths: Mapping[str, FingerPath],
+    squeeze_rad: Mapping[str, float],
+    palm_offset: Sequence[float] = (0.0, 0.0, 0.0),
+    lift_m: float = 0.15,
+    durations: tuple[float, float, float, float] = (0.8, 0.8, 0.4, 1.5),
+    side: str = "right",
+) -> ReferencePlan:
+    """A reference grasp-and-lift plan (module docstring). `approach` is the palm's straight
+    motion into the grasp pose (world, m); `palm_offset` shifts the grasp pose (e.g. so that
+    the fingers close on air); `durations` are of approach, close, squeeze and lift (s)."""
+    robot = scene.robot
+    query = SceneQuery(scene)
+    query.set_object(object_pose)
+    centre = scene.object_pose_qpos(object_pose)[:3]
+    ik = arm_ik(robot, side)
+    grasp = Pose(centre + np.asarray(grasp_offset, dtype=float) + np.asarray(palm_offset, dtype=float), np.asarray(palm_rot))
+    pre = Pose(grasp.pos - np.asarray(approach, dtype=float), grasp.rot)
+    start = ik.solve(pre, restarts=10)
+    if not start.success:
+        raise RuntimeError("reference plan: the pre-grasp pose is out of reach")
+    approach_rows = _line_ik(ik, pre, grasp, start.q, 8)
+    query.set_arm(side, approach_rows[-1])
+    chains = finger_chains(scene, side)
+    finger_names = tuple(j for c in chains for j in c.joints)
+    open_q: dict[str, float] = {}
+    for chain in chains:
+        path = finger_paths.get(chain.name, [{}])
+        open_q.update(zip(chain.joints, (float(v) for v in _chain_values(scene, chain, path[0]))))
+    for chain in chains:
+        query.set_qpos(chain.qpos, np.array([open_q[j] for j in chain.joints]))
+    closures = []
+    contact_q, squeeze_q = dict(open_q), dict(open_q)
+    for chain in chains:
+        if chain.name not in finger_paths:
+            continue
+        closure = close_finger(query, scene, chain, finger_paths[chain.name], squeeze_rad.get(chain.name, 0.0))
+        closures.append(closure)
+        contact_q.update(closure.contact_q)
+        squeeze_q.update(closure.squeeze_q)
+    lift_rows = _line_ik(ik, grasp, Pose(grasp.pos + np.array([0.0, 0.0, lift_m]), grasp.rot), approach_rows[-1], 10)
+
+    arm_names = robot.ik_joints(side)
+    vec = lambda values: np.array([values[j] for j in finger_names])  # noqa: E731
+    t_approach, t_close, t_squeeze, t_lift = durations
+    # every finger follows its own path up to its contact, all in step (one parameter u)
+    close_rows = []
+    for u in np.linspace(0.0, 1.0, 25):
+        values = dict(open_q)
+        for closure in closures:
+            chain = next(c for c in chains if c.name == closure.finger)
+            values.update(zip(chain.joints, (float(v) for v in path_at(closure.path, u * closure.path_fraction)[0])))
+        close_rows.append(vec(values))
+    phases = (
+        Phase("approach", "approach", smooth_trajectory(arm_names, approach_rows, t_approach)),
+        Phase("close", "grasp", smooth_trajectory(finger_names, np.array(close_rows), t_close)),
+        Phase("squeeze", "squeeze", smooth_trajectory(finger_names, np.linspace(vec(contact_q), vec(squeeze_q), 5), t_squeeze)),
+        Phase("lift", "lift", smooth_trajectory(arm_names, lift_rows, t_lift)),
+    )
+    q0 = scene.home_configuration()
+    index = {n: i for i, n in enumerate(scene.joint_names)}
+    q0[[index[n] for n in arm_names]] = approach_rows[0]
+    q0[[index[n] for n in finger_names]] = vec(open_q)
+    return ReferencePlan(phases=phases, initial_q=q0, object_pose=object_pose, grasp_palm=grasp, closures=tuple(closures))
+
+
+STAPLER_POSE = TablePose(0.55, -0.30, np.pi / 2)
+"""The stapler standing across the hand's path (long axis along y), in the right hand's reach."""
+
+_FINGER_PATH = ({"J2": 0.3, "J1": 0.1}, {"J2": 0.5, "J1": 0.3}, {"J2": 0.6, "J1": 1.2})
+"""Four fingers: flex at the knuckle with the tips past the far face, then curl (J1, and J0
+with it) so that the tips come back onto the face from beyond it."""
+
+THUMB_PATH = (
+    {"THJ4": 0.4, "THJ3": 1.2, "THJ2": 0.1},
+    {"THJ4": 1.047, "THJ3": 1.2, "THJ2": 0.1},
+)
+"""Thumb: flexed down (THJ3) before the approach, so that it comes down in front of the near
+face with ~1 cm to spare, then in against it by opposition (THJ4), tip first."""
+
+
+def top_pinch_grasp(
+    scene: Scene,
+    object_pose: TablePose = STAPLER_POSE,
+    *,
+    palm_offset: Sequence[float] = (0.0, 0.0, 0.0),
+    finger_squeeze: float = 0.03,
+    thumb_squeeze: float = 0.2,
+    lift_m: float = 0.15,
+    durations: tuple[float, float, float, float] = (0.8, 0.8, 0.4, 1.5),
+) -> ReferencePlan:
+    """Take a 4 cm wide, 6 cm tall box (the stapler at `STAPLER_POSE`) from above: palm down
+    3.4 cm above its top, four fingers on its far face, the thumb on its near face.
+
+    Palm 12 cm behind the box's centre: its near face is then 10 cm in front of the palm
+    frame along the fingers, where the thumb's pad can press on it with THJ3 near 1.2 rad; the
+    far face at 14 cm is where the fingers' pads land when they flex at the knuckles.
+    Squeezes are unequal on purpose: the thumb alone balances four fingers, and its opposition
+    servo (kp 5, ±2.37 N m) presses ~4 N per 0.05 rad at a ~7 cm lever, a finger's knuckle
+    (kp 5, ±0.9 N m) ~3 N per 0.05 rad at ~8 cm."""
+    paths = {name: tuple({f"{name.upper()}{k}": v for k, v in w.items()} for w in _FINGER_PATH) for name in ("ff", "mf", "rf", "lf")}
+    paths["th"] = THUMB_PATH
+    squeeze = {name: finger_squeeze for name in ("ff", "mf", "rf", "lf")}
+    squeeze["th"] = thumb_squeeze
+    return grasp_plan(
+        scene, object_pose, palm_rot=PALM_DOWN_FINGERS_FORWARD, grasp_offset=(-0.115, 0.0, 0.075),
+        approach=(0.0, 0.0, -0.06), finger_paths=paths, squeeze_rad=squeeze, palm_offset=palm_offset,
+        lift_m=lift_m, durations=durations,
+    )
