@@ -22,8 +22,9 @@ contacts with the object (pads touching, all contacts, total normal force). Exec
 deterministic: the same inputs give the same record (wall-clock fields aside).
 
 Plans are checked before anything runs (`PlanError`): unknown joints, non-finite values and
-jumps larger than `MAX_JUMP_RAD` within any `JUMP_WINDOW_S` (0.2 rad in 10 ms, i.e. 20 rad/s,
-about ten times the Panda's joint speed limits) inside a trajectory or at the start of a phase.
+jumps of a driven joint larger than `MAX_JUMP_RAD` within any `JUMP_WINDOW_S` (0.2 rad in
+10 ms, i.e. 20 rad/s, about ten times the Panda's joint speed limits) inside a trajectory or
+at the start of a phase.
 """
 
 from __future__ import annotations
@@ -110,22 +111,32 @@ class Phase:
         return Phase(name=data["name"], kind=data["kind"], trajectory=trajectory, side=data.get("side"))
 
 
-def max_window_change(trajectory: JointTrajectory, window: float = JUMP_WINDOW_S) -> tuple[float, int, float]:
-    """Largest change of any joint over any `window` seconds of a piecewise-linear trajectory:
-    (change in rad, joint index, time it starts). Exact: the extremes of q(t + w) − q(t) lie
-    where t or t + w is a sample time."""
+def actuated_joints(scene: Scene) -> frozenset[str]:
+    """Joints driven by a servo (the others, e.g. tendon-coupled finger joints, are not commanded)."""
+    m = scene.model
+    return frozenset(
+        m.joint(int(m.actuator_trnid[a, 0])).name for a in range(m.nu) if m.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT
+    )
+
+
+def max_window_change(trajectory: JointTrajectory, window: float = JUMP_WINDOW_S,
+                      columns: Sequence[int] | None = None) -> tuple[float, int, float]:
+    """Largest change of any joint (of `columns`, default all) over any `window` seconds of a
+    piecewise-linear trajectory: (change in rad, joint index, time it starts). Exact: the
+    extremes of q(t + w) − q(t) lie where t or t + w is a sample time."""
     times = trajectory.times
-    if trajectory.n_samples < 2:
+    cols = np.arange(len(trajectory.joint_names)) if columns is None else np.asarray(columns, dtype=int)
+    if trajectory.n_samples < 2 or cols.size == 0:
         return 0.0, 0, float(times[0])
     t0, t1 = float(times[0]), float(times[-1])
     if t1 - t0 <= window:
         starts = np.array([t0])
-        change = np.abs(trajectory.positions[-1] - trajectory.positions[0])[None, :]
+        change = np.abs(trajectory.positions[-1] - trajectory.positions[0])[None, cols]
     else:
         starts = np.unique(np.clip(np.concatenate([times, times - window]), t0, t1 - window))
-        change = np.abs(trajectory.at(starts + window) - trajectory.at(starts))
+        change = np.abs(trajectory.at(starts + window) - trajectory.at(starts))[:, cols]
     row, col = np.unravel_index(int(np.argmax(change)), change.shape)
-    return float(change[row, col]), int(col), float(starts[row])
+    return float(change[row, col]), int(cols[col]), float(starts[row])
 
 
 @dataclass(frozen=True)
@@ -163,6 +174,7 @@ def validate_plan(scene: Scene, phases: Sequence[Phase], initial_q: np.ndarray) 
         bad = int(np.argmin(np.isfinite(q0)))
         raise PlanError(f"initial_q: joint '{scene.joint_names[bad]}' is {q0[bad]}")
     index = {name: i for i, name in enumerate(scene.joint_names)}
+    driven = actuated_joints(scene)
     command = q0.copy()
     compiled = []
     for k, phase in enumerate(phases):
@@ -178,14 +190,15 @@ def validate_plan(scene: Scene, phases: Sequence[Phase], initial_q: np.ndarray) 
         if not np.all(np.isfinite(positions)) or not np.all(np.isfinite(traj.times)):
             row, col = np.argwhere(~np.isfinite(positions))[0] if not np.all(np.isfinite(positions)) else (0, 0)
             raise PlanError(f"phase '{phase.name}': joint '{traj.joint_names[col]}' is not finite at sample {row}")
-        change, col, at = max_window_change(traj)
+        cols = [k for k, name in enumerate(traj.joint_names) if name in driven]
+        change, col, at = max_window_change(traj, columns=cols)
         if change > MAX_JUMP_RAD + 1e-12:
             raise PlanError(
                 f"phase '{phase.name}': joint '{traj.joint_names[col]}' moves {change:.3g} rad within "
                 f"{JUMP_WINDOW_S * 1e3:.0f} ms at t = {at:.3f} s (limit {MAX_JUMP_RAD} rad); retime the trajectory"
             )
         columns = np.array([index[name] for name in traj.joint_names], dtype=int)
-        gap = np.abs(positions[0] - command[columns])
+        gap = np.where([name in driven for name in traj.joint_names], np.abs(positions[0] - command[columns]), 0.0)
         j = int(np.argmax(gap))
         if gap[j] > MAX_JUMP_RAD + 1e-12:
             raise PlanError(

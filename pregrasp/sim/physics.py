@@ -60,6 +60,8 @@ class PhysicsSettings:
     timestep: float = 0.001
     """s; ≤ half the contact time constant, ≤ 0.1 mm of pad travel per step at 0.1 m/s."""
     integrator: str = "implicitfast"
+    cone: str = "elliptic"
+    """Friction cone: elliptic (as hard as the normal direction) or pyramidal (MuJoCo default)."""
     """Implicit in the servo gains and joint damping: stable with stiff position servos."""
     impratio: float = 10.0
     """Friction-to-normal impedance ratio: 10 made a dragged CD slip ~4 mm instead of 174 mm."""
@@ -78,6 +80,12 @@ class PhysicsSettings:
     """Contact time constant (s) and damping ratio on hand, table and object geoms and pairs."""
     solimp: tuple[float, float, float, float, float] = (0.95, 0.99, 0.001, 0.5, 2.0)
     """Impedance 0.95 at contact rising to 0.99 at 1 mm penetration."""
+    wrist_kp: float | None = None
+    """Position gain (N m/rad) of the hands' wrist servos for experiments; None keeps the robot
+    description's (the Shadow Hand model's kp 5: a 0.4 kg object held 11 cm in front of the
+    wrist makes it sag ~0.08 rad, ~1 cm at the fingertips)."""
+    coupling_slack_m: float | None = None
+    """Half-width (m of tendon) of the fingers' J0–J1 coupling tendons; None keeps the model's."""
     table_object_friction: float | None = None
     """Override of the table–object sliding μ (None: the object's own friction from the scene)."""
 
@@ -86,6 +94,8 @@ class PhysicsSettings:
             raise ValueError(f"PhysicsSettings.timestep must be in (0, 0.01] s, not {self.timestep}")
         if self.integrator not in _INTEGRATORS:
             raise ValueError(f"PhysicsSettings.integrator must be one of {', '.join(_INTEGRATORS)}")
+        if self.cone not in ("elliptic", "pyramidal"):
+            raise ValueError("PhysicsSettings.cone must be 'elliptic' or 'pyramidal'")
         if self.pad_condim not in (1, 3, 4, 6):
             raise ValueError("PhysicsSettings.pad_condim must be 1, 3, 4 or 6")
         if self.solref[0] > 0 and self.solref[0] < 2 * self.timestep:
@@ -137,7 +147,7 @@ def apply_settings(model: mujoco.MjModel, scene: Scene, settings: PhysicsSetting
     opt = model.opt
     opt.timestep = settings.timestep
     opt.integrator = _INTEGRATORS[settings.integrator]
-    opt.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
+    opt.cone = mujoco.mjtCone.mjCONE_ELLIPTIC if settings.cone == "elliptic" else mujoco.mjtCone.mjCONE_PYRAMIDAL
     opt.impratio = settings.impratio
     opt.solver = mujoco.mjtSolver.mjSOL_NEWTON
     opt.iterations = settings.iterations
@@ -163,6 +173,13 @@ def apply_settings(model: mujoco.MjModel, scene: Scene, settings: PhysicsSetting
     for g in groups.object:
         model.geom_condim[g] = 3
         model.geom_friction[g, 1:] = 0.0
+    if settings.wrist_kp is not None:
+        for a in wrist_actuators(model, scene):
+            model.actuator_gainprm[a, 0] = settings.wrist_kp
+            model.actuator_biasprm[a, 1] = -settings.wrist_kp
+    if settings.coupling_slack_m is not None:
+        for t in coupling_tendons(model):
+            model.tendon_range[t] = (-settings.coupling_slack_m, settings.coupling_slack_m)
     # The table–object pairs (one per convex part): stiff like the geoms, the object's friction.
     object_geoms = set(groups.object)
     for p in range(model.npair):
@@ -172,6 +189,23 @@ def apply_settings(model: mujoco.MjModel, scene: Scene, settings: PhysicsSetting
             if settings.table_object_friction is not None:
                 mu = settings.table_object_friction
                 model.pair_friction[p, :2] = mu
+
+
+def wrist_actuators(model: mujoco.MjModel, scene: Scene) -> tuple[int, ...]:
+    """The servos of the hands' wrist joints."""
+    wrists = {model.joint(j).id for side in scene.robot.sides for j in scene.robot.wrist_joints(side)}
+    return tuple(a for a in range(model.nu) if int(model.actuator_trnid[a, 0]) in wrists)
+
+
+def coupling_tendons(model: mujoco.MjModel) -> tuple[int, ...]:
+    """Tendons that couple two joints within a narrow range (the Shadow Hand's J0 to its J1:
+    0.00705 q_J0 − 0.00805 q_J1 within ±1 mm, i.e. ±0.14 rad of play on J0)."""
+    out = []
+    for t in range(model.ntendon):
+        narrow = model.tendon_limited[t] and model.tendon_range[t, 1] - model.tendon_range[t, 0] < 0.01
+        if model.tendon_num[t] == 2 and narrow and model.tendon_range[t, 0] < 0.0 < model.tendon_range[t, 1]:
+            out.append(t)
+    return tuple(out)
 
 
 _cache: dict[tuple[int, PhysicsSettings], tuple[Scene, mujoco.MjModel]] = {}

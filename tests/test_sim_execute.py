@@ -1,0 +1,223 @@
+"""Open-loop execution in MuJoCo: real grasps lift, misses do not, runs repeat, bad plans are refused."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from pregrasp.errors import PlanError, PregraspInputError
+from pregrasp.motion.trajectory import JointTrajectory
+from pregrasp.sim.execute import RECORD_DT, Disturbance, Phase, execute, max_window_change, validate_plan
+from pregrasp.sim.judge import judge
+from pregrasp.world.kinematics import SceneQuery
+from tests import sim_fixtures
+
+
+# --------------------------------------------------------------------------------------------
+# A real grasp
+
+
+def test_reference_pinch_grasp_lifts_and_holds_the_stapler():
+    record = sim_fixtures.grasp_record()
+    verdict = judge(record)
+    assert verdict.lifted and verdict.held and verdict.success, verdict.reasons
+    assert verdict.lift_height_m >= 0.10
+    assert verdict.hold_drop_m < 0.005
+    assert verdict.slide_ok is None  # no slide in this plan
+    assert all(r.startswith("disturbance_ok") for r in verdict.reasons)
+    hold = record.hold
+    assert hold.sim_s == pytest.approx(2.0)
+    assert int(hold.pad_contacts.min()) >= 3  # thumb and at least two fingertips all through the hold
+    weight = record.object_mass * 9.81
+    assert float(hold.normal_force.min()) > weight  # μ = 1: the grip carries the weight by friction
+    lift = record.phases_of_kind("lift")[0]
+    palm_rise = lift.palm_final[2] - lift.palm_pose[0, 2]
+    object_rise = lift.object_final[2] - lift.object_pose[0, 2]
+    # it rose with the hand; ~1 cm less because the wrist servos (kp 5) sag ~0.08 rad under it
+    assert palm_rise - 0.015 < object_rise <= palm_rise + 0.002
+
+
+def test_pushes_of_ten_times_the_weight_break_the_grasp_but_one_weight_does_not():
+    """The stricter push test: the Shadow Hand's servos (kp 5, ≤ 0.9 N m per finger joint) grip
+    the 0.4 kg stapler with ~20 N, so 39 N pushes throw it out of the hand in every direction;
+    pushes of its own weight move it ~1–2 cm and turn it ≤ 6°."""
+    record = sim_fixtures.grasp_record()
+    assert len(record.disturbances) == 6
+    assert {t.direction for t in record.disturbances} == {"+x", "-x", "+y", "-y", "+z", "-z"}
+    for trial in record.disturbances:
+        assert trial.force_n == pytest.approx(10 * record.object_mass * 9.81)
+        assert trial.max_displacement_m >= 0.05 or trial.max_rotation_rad >= math.radians(15)
+    assert judge(record).disturbance_ok is False
+
+    plan = sim_fixtures.grasp_plan()
+    gentle = execute(sim_fixtures.stapler_scene(), plan.phases, plan.initial_q, plan.object_pose,
+                     disturbance=Disturbance(factor=1.0))
+    verdict = judge(gentle)
+    assert verdict.disturbance_ok is True, verdict.reasons
+    assert max(t.max_displacement_m for t in gentle.disturbances) < 0.035
+
+
+def test_fingers_closing_on_air_do_not_lift():
+    """The same plan with the hand 5 cm higher: the fingers do exactly what they did, 1.5–2 cm
+    above the stapler; nothing may be lifted."""
+    scene = sim_fixtures.stapler_scene()
+    plan = sim_fixtures.air_plan()
+    query = SceneQuery(scene)
+    q = plan.initial_q.copy()
+    index = {n: i for i, n in enumerate(scene.joint_names)}
+    for phase in plan.phases[:3]:
+        for name, value in zip(phase.trajectory.joint_names, phase.trajectory.positions[-1]):
+            q[index[name]] = value
+    query.set_configuration(q, plan.object_pose)
+    gap = min(query.geom_distance(g, 0.3)[0] for g in query.hand_geoms("right"))
+    assert gap > 0.015
+    record = sim_fixtures.air_record()
+    assert all(int(p.hand_contacts.max()) == 0 for p in record.phases)
+    verdict = judge(record)
+    assert not verdict.lifted and not verdict.held and not verdict.success
+    assert any(r.startswith("lifted:") and "never touched" in r for r in verdict.reasons)
+    assert verdict.disturbance_ok is None and record.disturbance_skipped
+
+
+def test_execution_is_deterministic():
+    scene = sim_fixtures.stapler_scene()
+    plan = sim_fixtures.grasp_plan()
+    first = sim_fixtures.grasp_record()
+    second = execute(scene, plan.phases, plan.initial_q, plan.object_pose)
+    assert np.array_equal(first.final_pose, second.final_pose)
+    for a, b in zip((first.settle, *first.phases, first.hold), (second.settle, *second.phases, second.hold)):
+        assert np.array_equal(a.object_pose, b.object_pose)
+        assert np.array_equal(a.palm_pose, b.palm_pose)
+        assert np.array_equal(a.normal_force, b.normal_force)
+    assert first.disturbances == second.disturbances
+    v1, v2 = judge(first), judge(second)
+    assert v1.to_dict() == v2.to_dict()
+
+
+# --------------------------------------------------------------------------------------------
+# What a record holds
+
+
+def test_record_layout():
+    record = sim_fixtures.grasp_record()
+    plan = sim_fixtures.grasp_plan()
+    assert [p.name for p in record.phases] == [p.name for p in plan.phases]
+    assert record.settle.kind == "settle" and record.hold.kind == "hold"
+    t = 0.0
+    for phase, source in zip((record.settle, *record.phases, record.hold), (None, *plan.phases, None)):
+        assert phase.t_start == pytest.approx(t, abs=1e-9)
+        if source is not None:
+            assert phase.sim_s == pytest.approx(source.trajectory.duration, abs=1e-3)
+        steps = np.diff(phase.times)
+        assert np.all(steps > 0) and np.all(steps <= RECORD_DT + 1e-9)
+        assert np.allclose(np.linalg.norm(phase.object_pose[:, 3:], axis=1), 1.0)
+        assert np.allclose(np.linalg.norm(phase.palm_pose[:, 3:], axis=1), 1.0)
+        assert np.all(phase.pad_contacts <= 5) and np.all(phase.pad_contacts <= phase.hand_contacts)
+        assert np.all((phase.normal_force > 0) == (phase.hand_contacts > 0))
+        t = phase.t_end
+    assert record.sim_s == pytest.approx(t)
+    assert record.rest_pose[2] == pytest.approx(0.72 + 0.03, abs=1e-3)  # the stapler rests on the table
+    assert record.wall_s < 5.0  # keep one execution within budget
+
+
+def test_unnamed_joints_hold_and_coupled_followers_are_not_commanded():
+    """A phase moving one arm joint: every other joint keeps its command; a value given for a
+    finger's coupled J0 is ignored (it has no servo; it follows its J1 through the tendon)."""
+    scene = sim_fixtures.stapler_scene()
+    robot = scene.robot
+    q0 = scene.home_configuration()
+    index = {n: i for i, n in enumerate(scene.joint_names)}
+    moving = robot.arm_joints("right")[0]
+    follower = robot.hand_joint("right", "FFJ0")
+    times = np.linspace(0.0, 0.4, 41)
+    positions = np.column_stack([q0[index[moving]] + 0.1 * times / 0.4, np.full(41, 1.0)])
+    phase = Phase("turn", "move", JointTrajectory((moving, follower), times, positions))
+    seen: list[np.ndarray] = []
+    from pregrasp.sim.physics import physics_model
+    model = physics_model(scene)
+    adr = {n: model.jnt_qposadr[model.joint(n).id] for n in scene.joint_names}
+    execute(scene, [phase], q0, sim_fixtures.grasp_plan().object_pose, settle_s=0.05, hold_s=0.3, disturbance=None,
+            observer=lambda name, data: seen.append(np.array([data.qpos[adr[n]] for n in scene.joint_names])))
+    final = seen[-1]
+    assert final[index[moving]] == pytest.approx(q0[index[moving]] + 0.1, abs=0.01)
+    others = [i for n, i in index.items() if n not in (moving, follower)]
+    assert np.max(np.abs(final[others] - q0[others])) < 0.02
+    assert abs(final[index[follower]]) < 0.2  # not driven to 1.0: J1 stayed at 0
+
+
+# --------------------------------------------------------------------------------------------
+# Plans refused before anything runs
+
+
+def _phase(names, positions, times=None, kind="approach", name="p"):
+    positions = np.atleast_2d(np.asarray(positions, dtype=float))
+    times = np.linspace(0.0, 1.0, len(positions)) if times is None else np.asarray(times, dtype=float)
+    return Phase(name, kind, JointTrajectory(tuple(names), times, positions))
+
+
+def _refused(phases, match, q0=None):
+    scene = sim_fixtures.stapler_scene()
+    q0 = scene.home_configuration() if q0 is None else q0
+    calls: list[str] = []
+    with pytest.raises(PlanError, match=match):
+        execute(scene, phases, q0, sim_fixtures.grasp_plan().object_pose, observer=lambda name, data: calls.append(name))
+    assert calls == []  # nothing was stepped
+
+
+def test_unknown_joint_is_refused_with_its_name():
+    scene = sim_fixtures.stapler_scene()
+    joint = scene.robot.arm_joints("right")[0]
+    _refused([_phase([joint + "x"], [[0.0], [0.0]])], r"joint 'right/robot:panda0_joint1x' is not in the scene.*did you mean")
+
+
+def test_a_jump_inside_a_trajectory_is_refused():
+    scene = sim_fixtures.stapler_scene()
+    joint = scene.robot.arm_joints("right")[0]
+    q0 = scene.home_configuration()[0]
+    times = [0.0, 0.5, 0.505, 1.0]
+    _refused([_phase([joint], [[q0], [q0], [q0 + 0.3], [q0 + 0.3]], times)], r"moves 0\.3 rad within 10 ms")
+
+
+def test_a_jump_between_phases_is_refused():
+    scene = sim_fixtures.stapler_scene()
+    joint = scene.robot.arm_joints("right")[0]
+    q0 = scene.home_configuration()[0]
+    first = _phase([joint], [[q0], [q0 + 0.1]], name="one")
+    second = _phase([joint], [[q0 + 0.6], [q0 + 0.6]], name="two")
+    _refused([first, second], r"phase 'two'.*starts 0\.5 rad away")
+
+
+def test_non_finite_values_are_refused():
+    scene = sim_fixtures.stapler_scene()
+    joint = scene.robot.arm_joints("right")[0]
+    data = {"name": "p", "kind": "lift", "trajectory": {"joint_names": [joint], "times": [0.0, 1.0], "positions": [[0.0], [float("nan")]]}}
+    with pytest.raises(PlanError, match="finite"):
+        Phase.from_dict(data)
+    q0 = scene.home_configuration()
+    q0[3] = float("inf")
+    _refused([_phase([joint], [[0.0], [0.0]])], "initial_q", q0=q0)
+
+
+def test_other_bad_plans_are_refused():
+    scene = sim_fixtures.stapler_scene()
+    joint = scene.robot.arm_joints("right")[0]
+    with pytest.raises(PlanError, match="kind 'teleport'"):
+        _phase([joint], [[0.0], [0.0]], kind="teleport")
+    _refused([], "non-empty list of phases")
+    _refused([_phase([joint], [[0.0], [0.0]])], "initial_q must have one value per scene joint", q0=np.zeros(3))
+    assert issubclass(PlanError, PregraspInputError) and issubclass(PlanError, ValueError)
+
+
+def test_slow_large_motions_pass_and_the_window_check_is_exact():
+    scene = sim_fixtures.stapler_scene()
+    joint = scene.robot.arm_joints("right")[0]
+    q0 = scene.home_configuration()
+    slow = _phase([joint], [[q0[0]], [q0[0] + 1.0]], times=[0.0, 1.0])  # 1 rad/s: 0.01 rad per 10 ms
+    assert len(validate_plan(scene, [slow], q0)) == 1
+    # many small steps that add up to 0.25 rad within 10 ms are a jump, one sample at a time
+    times = np.linspace(0.0, 0.01, 11)
+    steps = _phase([joint], np.linspace(0.0, 0.25, 11)[:, None], times=times).trajectory
+    change, column, _ = max_window_change(steps)
+    assert change == pytest.approx(0.25) and column == 0

@@ -1,0 +1,78 @@
+"""Execution physics settings: applied to a cached copy of the scene model, as documented."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+
+from pregrasp.sim.physics import DEFAULT_SETTINGS, PhysicsSettings, coupling_tendons, geom_groups, physics_model
+from tests import sim_fixtures
+
+
+def test_settings_go_to_a_cached_copy_and_leave_the_scene_alone():
+    scene = sim_fixtures.stapler_scene()
+    model = physics_model(scene)
+    assert model is not scene.model
+    assert physics_model(scene) is model  # built once per scene and settings
+    assert physics_model(scene, PhysicsSettings(timestep=0.0005)) is not model
+    assert model.opt.timestep == DEFAULT_SETTINGS.timestep == 0.001
+    assert scene.model.opt.timestep == 0.002  # the planning scene keeps its own
+    pad = geom_groups(scene).pads["right"]["ff"]
+    assert model.geom_condim[pad] == 6 and scene.model.geom_condim[pad] == 4
+    assert model.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC
+    assert model.opt.impratio == 10.0
+    assert model.opt.integrator == mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    assert not np.any(model.geom_priority)  # a priority geom would impose its friction on the hand
+
+
+def test_contacts_mix_to_the_documented_values():
+    """At the reference grasp's squeeze (kinematically, pads slightly inside the stapler) the
+    pad–object contacts are soft-finger contacts with the hand's friction, the table–object
+    ones have the object's own (lower) sliding friction."""
+    scene = sim_fixtures.stapler_scene()
+    plan = sim_fixtures.grasp_plan()
+    model = physics_model(scene)
+    data = mujoco.MjData(model)
+    q = plan.initial_q.copy()
+    index = {n: i for i, n in enumerate(scene.joint_names)}
+    for phase in plan.phases[:3]:  # approach, close, squeeze
+        for name, value in zip(phase.trajectory.joint_names, phase.trajectory.positions[-1]):
+            q[index[name]] = value
+    data.qpos[scene.qpos_index] = q
+    data.qpos[scene.object_qpos] = scene.object_pose_qpos(plan.object_pose) - np.array([0, 0, 1e-4, 0, 0, 0, 0])
+    mujoco.mj_forward(model, data)
+    groups = geom_groups(scene)
+    pads, objects, table = set(groups.pads["right"].values()), set(groups.object), set(groups.table)
+    pad_contacts = table_contacts = 0
+    for i in range(data.ncon):
+        g1, g2 = (int(g) for g in data.contact.geom[i])
+        if {g1, g2} & pads and {g1, g2} & objects:
+            pad_contacts += 1
+            assert data.contact.dim[i] == 6
+            assert data.contact.friction[i][0] == pytest.approx(1.0)
+            assert data.contact.friction[i][2] == pytest.approx(DEFAULT_SETTINGS.pad_friction[1])  # torsion: the pad's
+        if {g1, g2} & table and {g1, g2} & objects:
+            table_contacts += 1
+            assert data.contact.friction[i][0] == pytest.approx(scene.object.friction) == 0.4
+    assert pad_contacts >= 3 and table_contacts >= 1
+
+
+def test_coupling_tendons_are_the_fingers_j0_j1_pairs():
+    scene = sim_fixtures.stapler_scene()
+    names = [scene.model.tendon(t).name for t in coupling_tendons(scene.model)]
+    assert len(names) == 8  # four fingers with a J0–J1 tendon on each of two hands
+    assert all(n.endswith("J1c") for n in names)
+    tight = physics_model(scene, PhysicsSettings(coupling_slack_m=1e-4))
+    t = coupling_tendons(tight)[0]
+    assert tuple(tight.tendon_range[t]) == (-1e-4, 1e-4)
+    assert tuple(scene.model.tendon_range[t]) == (-0.001, 0.001)
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [dict(timestep=0.003), dict(timestep=0.0), dict(integrator="verlet"), dict(pad_condim=5), dict(cone="round")],
+)
+def test_bad_settings_are_refused(kwargs):
+    with pytest.raises(ValueError):
+        PhysicsSettings(**kwargs)
