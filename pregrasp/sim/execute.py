@@ -46,7 +46,8 @@ from pregrasp.sim.physics import DEFAULT_SETTINGS, PhysicsSettings, geom_groups,
 from pregrasp.world.scene import OBJECT_BODY, Scene, Table, TablePose
 
 PHASE_KINDS = ("approach", "preshape", "close", "squeeze", "slide", "grasp", "lift", "move", "release", "retreat")
-"""Kinds a plan's phase may have; the judge looks at "slide" and "lift" phases."""
+"""Kinds a plan's phase may have. The judge reads "slide" phases; lifting and holding it judges
+from the object's height at the end of the plan and during the hold, whatever the kinds."""
 RESERVED_KINDS = ("settle", "hold")
 """Kinds of the phases execution adds itself."""
 
@@ -517,6 +518,8 @@ def execute(
         traj = item.phase.trajectory
         steps = round(traj.duration / dt)
         times = traj.start_time + dt * np.arange(1, steps + 1)
+        if steps:
+            times[-1] = traj.end_time  # the phase ends on its last sample exactly
         targets = traj.at(times) if steps else None
         if steps == 0:  # a single sample: a new command, no time
             runner.command[item.columns] = traj.positions[-1]

@@ -3,7 +3,7 @@
 A reference grasp is built kinematically, step by step, the way a careful person would:
 
 1. the palm is put by arm IK at a pose around the object (`grasp_offset` from the object's
-   centre, rotation `palm_rot`), reached along a straight line from `approach_distance` away;
+   centre, rotation `palm_rot`), reached along the straight line `approach`;
 2. each finger closes along a path in its joint space (a polyline of waypoints from open to
    closed); the contact configuration is the first point on the path where any link of the
    finger touches the object (scan + bisection on the signed distance, to 0.2 mm);
@@ -12,10 +12,13 @@ A reference grasp is built kinematically, step by step, the way a careful person
 4. a straight vertical lift of `lift_m` (IK along the line with the arm's joints only, the
    wrist held), the fingers holding the squeeze.
 
-`top_pinch_grasp` is the fixture used in the tests: the library's stapler (0.4 kg,
-20 × 4 × 6 cm) standing across the hand's path, taken from above with the four fingers on its
-far face and the thumb on its near face — the Shadow Hand's thumb opposes the fingers at
-5–7 cm below the palm, so the stapler is held in front of the palm, not against it.
+`top_pinch_grasp` is the grasp fixture of the tests: the library's stapler (0.4 kg,
+20 × 4 × 6 cm) standing across the hand's path, taken from above with the four fingertips on
+its far face and the thumb's tip on its near face. The Shadow Hand's thumb meets the curled
+fingers only 6–7 cm below the palm and 9–14 cm along it, so a box is held in front of the
+palm, not against it, and must be ≤ ~4.5 cm wide: a 6 × 6 cm box can neither be pinched (the
+thumb cannot reach its near face) nor wrapped (proximal + middle phalanges, 7 cm, do not reach
+round a 6 cm deep face). `pad_slide` presses four fingertips on a flat object and drags it.
 
 These are fixtures, not planner output: they show how a plan is put together and what the
 physics does with it.
