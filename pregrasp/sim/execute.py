@@ -379,7 +379,11 @@ class _Runner:
         return False
 
     def sample(self, side: str) -> tuple[float, np.ndarray, np.ndarray, int, int, float]:
+        """The recorded quantities at the current state. `mj_step` leaves positions integrated
+        but poses and contacts from before the step; `mj_forward` brings them to the same instant
+        (it does not change the state, so the simulation is the same with or without it)."""
         d = self.data
+        mujoco.mj_forward(self.model, d)
         palm = self.palm_body[side]
         obj = d.qpos[self.object_qpos].copy()
         palm_pose = np.concatenate([d.xpos[palm], d.xquat[palm]])
@@ -467,6 +471,7 @@ def _push(runner: _Runner, snapshot: mujoco.MjData, label: str, direction: np.nd
             max_disp = max(max_disp, float(np.linalg.norm(d.xipos[body] - p0)))
             max_rot = max(max_rot, _rotation_angle(q0, d.xquat[body]))
     d.xfrc_applied[body, :3] = 0.0
+    mujoco.mj_forward(m, d)  # poses and contacts of the final state (during the push: 1 step old)
     final_disp = float(np.linalg.norm(d.xipos[body] - p0))
     final_rot = _rotation_angle(q0, d.xquat[body])
     _, touching, _ = runner.contacts(side)
