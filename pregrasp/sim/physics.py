@@ -7,8 +7,8 @@ copy of the scene's compiled model with the settings of `PhysicsSettings` writte
 
 What the settings do and why. Numbers are from MuJoCo 4.0.1 with the reference plans of
 `pregrasp.sim.reference_plans` (`benchmarks/sim.py --sweep`): a credit card (0.76 mm, 5 g)
-dragged 15 cm by four pressing pads, a CD (1.2 mm, 16 g) likewise, and a 0.4 kg stapler
-pinched from above and lifted 0.15 m.
+dragged 15 cm by four pads pressing ~2.3 N in all, a CD (1.2 mm, 16 g) likewise, and a
+0.4 kg stapler pinched from above and lifted 0.15 m.
 
 * Friction. The paper assumes the fingers grip better than the table: every hand geom gets
   μ = 1.0 (rubber-like pads); the table–object pairs keep the object's own sliding friction
@@ -16,40 +16,41 @@ pinched from above and lifted 0.15 m.
   each, so the object's geoms are given no torsional or rolling friction of their own and
   condim 3: the hand then decides every hand–object contact. No `priority` is set anywhere
   (a priority geom's friction would be copied onto the hand's contacts and spoil slides).
-  With the hand at μ 0.5 the card slipped 18 mm and the CD 29 mm instead of 6 and 12.
+  With the hand at μ 0.5 the card slipped 13 mm and the CD 25 mm instead of 4 and 10.
 * Elliptic friction cones and impratio 10 (friction as hard as the normal direction): with
-  pyramidal cones and impratio 1 the card slipped 101 mm over a 150 mm drag; elliptic with
-  impratio 1, 12 mm; impratio 10, 6 mm; 100 adds nothing. The pinched stapler turned 13° in
-  the hand with pyramidal cones, 2° with these.
+  pyramidal cones and impratio 1 the card slipped 103 mm over a 150 mm drag; elliptic with
+  impratio 1, 11 mm; impratio 10, 4 mm; 100, 3.4 mm. The pinched stapler turned 13° in the
+  hand with pyramidal cones, 7° with elliptic ones at impratio 1, 2° with these.
 * Soft-finger pads: the distal pads get condim 6 (sliding, torsional and rolling friction).
   A capsule tip touches a face at one point; two such points cannot resist a torque about the
   line through them, and a pinch pivots there (DESIGN.md saw a CD turn 55–80°; the stapler,
   squeezed with only ~6 N, turned 10–17° about its grasp axis with point contacts or 5 mm of
   torsion and 4–8° with 10 mm; squeezed with the reference plan's ~20 N, 2° with any).
   The coefficients (m) stand for a pad's contact patch of radius a ≈ 7 mm: torsion up to
-  about (2/3)·μ·a·N ≈ 5 mm × N, rolling 2 mm × N. On slides they cost ~1–2 mm of slip
-  (point contacts: card 4.5 mm, CD 9.5 mm), which is within the scatter between settings.
+  about (2/3)·μ·a·N ≈ 5 mm × N, rolling 2 mm × N. On slides they cost ~1.5–2 mm of slip
+  (point contacts: card 2.5 mm, CD 7.7 mm instead of 3.9 and 9.8).
 * Stiff contacts (solref 4 ms, critically damped; solimp 0.95 → 0.99 over 1 mm) on the hand,
   the table and the object alike. With MuJoCo's defaults (20 ms; 0.9 → 0.95) the pads sank
-  0.77 mm into the 0.76 mm card and touched the table through it (DESIGN.md: 0.9 mm into a
-  CD); with these, 0.14 mm and never. Steady penetration scales with (1 − d)·τ².
+  0.76 mm into the 0.76 mm card and touched the table through it (DESIGN.md: 0.9 mm into a
+  CD); with these, 0.19 mm and never. Steady penetration scales with (1 − d)·τ².
 * Time step 1 ms and the implicitfast integrator: the contact time constant must be at
   least twice the step (MuJoCo's rule for stable soft contacts; `PhysicsSettings` refuses
-  less), and a pad at 0.1 m/s moves 0.1 mm per step. At 2 ms the card slipped 16 mm; 0.5 ms
-  changed nothing but doubled the cost. implicitfast integrates the servos' gains and the
+  less), and a pad at 0.1 m/s moves 0.1 mm per step. At 2 ms the card slipped 13 mm; 0.5 ms
+  gave 3.1 mm at twice the cost. implicitfast integrates the servos' gains and the
   joint damping implicitly (the arm's kp 870 / damping 100 servos, the fingers' 10 g links).
 * Newton solver, 100 iterations, tolerance 1e-8: converged contact forces each step. The
-  no-slip pass (`noslip_iterations`) took 1–2 mm off the slip at twice the cost; left off.
+  no-slip pass (`noslip_iterations`) took 1.5 mm off the card's slip at twice the cost; off.
 
 What the settings cannot fix (measured, reported to the owners of `pregrasp.world`):
 
 * The wrist servos (kp 5 N m/rad, from the Shadow Hand model) sag ~0.08 rad under the
   stapler held 11 cm in front of the wrist, i.e. ~1 cm at the fingertips; with kp 50 the lag
-  fell from 10.7 to 3.2 mm and the slides' slip halved (`wrist_kp` is here for experiments).
+  fell from 10.7 to 3.2 mm and the slides slipped 2.7 / 5.5 mm (card / CD) instead of 3.9 /
+  9.8 (`wrist_kp` is here for experiments).
 * The fingers' distal joint J0 follows J1 through a tendon with ±1 mm (±0.14 rad) of slack:
   the first ~0.1 rad of a squeeze folds the fingertip back and presses nothing.
 * The CD's collision model is 16 convex wedges: pads on their seams get contact normals
-  tilted up to 25°, chatter and slip ~12 mm over 15 cm where a one-part card slips ~6 mm.
+  tilted up to 25°, chatter and slip ~10 mm over 15 cm where a one-part card slips ~4 mm.
 """
 
 from __future__ import annotations

@@ -401,7 +401,7 @@ def pad_slide(
     pad_offset: Sequence[float] = (0.0, 0.0),
     slide: Sequence[float] = (-0.15, 0.0),
     clearance_m: float = 0.01,
-    press_rad: float = 0.15,
+    press_rad: float = 0.2,
     fingers: Sequence[str] = ("ff", "mf", "rf", "lf"),
     durations: tuple[float, float, float, float] = (0.8, 0.5, 0.3, 1.5),
     side: str = "right",
@@ -416,8 +416,8 @@ def pad_slide(
     finger of `fingers` flexes along `_PRESS_PATH` until its pad touches, and is commanded
     `press_rad` further so that it presses. The press must exceed the play of the fingers'
     distal joints: J0 hangs on its J1 through a tendon with ±1 mm (±0.14 rad) of slack, so
-    the first ~0.1 rad of a squeeze only folds the fingertip back; 0.15 rad gives ~0.4 N per
-    pad. Then the palm moves by `slide` (x, y) at constant height. `durations` are of
+    the first ~0.1 rad of a squeeze only folds the fingertip back; 0.2 rad gives ~0.6 N per
+    pad (2–2.5 N in all; 0.15 rad gives 1.8 N and the card slips 6 mm instead of 4). Then the palm moves by `slide` (x, y) at constant height. `durations` are of
     approach, close, press and slide (s)."""
     robot = scene.robot
     query = SceneQuery(scene)
