@@ -79,16 +79,17 @@ class PhysicsSettings:
     timestep: float = 0.001
     """s; ≤ half the contact time constant, ≤ 0.1 mm of pad travel per step at 0.1 m/s."""
     integrator: str = "implicitfast"
+    """Implicit in the servo gains and joint damping: stable with stiff position servos."""
     cone: str = "elliptic"
     """Friction cone: elliptic (as hard as the normal direction) or pyramidal (MuJoCo default)."""
-    """Implicit in the servo gains and joint damping: stable with stiff position servos."""
     impratio: float = 10.0
-    """Friction-to-normal impedance ratio: 10 made a dragged CD slip ~4 mm instead of 174 mm."""
+    """Friction-to-normal impedance ratio: a dragged card slipped 4 mm with 10, 11 mm with 1."""
     iterations: int = 100
+    """Newton iterations per step (at most; converged contact forces, see `tolerance`)."""
     ls_iterations: int = 50
     tolerance: float = 1e-8
     noslip_iterations: int = 0
-    """The no-slip post-pass (0 = off); off by default: the cone settings hold pads without it."""
+    """The no-slip post-pass (0 = off): 1.5 mm less slip on a 15 cm slide for twice the cost."""
     hand_friction: tuple[float, float, float] = (1.0, 0.005, 0.0001)
     """Sliding μ, torsional (m) and rolling (m) friction of every hand collision geom."""
     pad_condim: int = 6
