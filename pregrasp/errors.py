@@ -42,3 +42,7 @@ class TemplateError(PregraspInputError):
 
 class ClassifierModelError(PregraspInputError):
     """A classifier weight file that is missing, malformed or does not match the features."""
+
+
+class PlanError(PregraspInputError):
+    """A plan that cannot be executed: unknown joints, non-finite or jumping trajectories, bad phases."""

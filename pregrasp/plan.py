@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from pregrasp.errors import OutputPathError, PregraspInputError
+from pregrasp.errors import OutputPathError, PlanError
 from pregrasp.motion.trajectory import JointTrajectory
 from pregrasp.world.scene import TablePose
 
@@ -28,7 +28,7 @@ SCHEMA_VERSION = 1
 MAX_JOINT_JUMP = 0.2  # rad between consecutive samples of a phase: more is a broken trajectory
 
 
-class PlanFileError(PregraspInputError):
+class PlanFileError(PlanError):
     """A plan file that is missing, unreadable, of another schema or inconsistent."""
 
 

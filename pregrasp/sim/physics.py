@@ -1,0 +1,251 @@
+"""Contact and solver settings for executing plans in physics, applied to a copy of a scene's model.
+
+The planning scene (`pregrasp.world.scene`) is built for kinematics; executing a plan needs a
+contact model in which a hand can press, drag and hold objects. `physics_model(scene)` returns a
+copy of the scene's compiled model with the settings of `PhysicsSettings` written into its
+`MjModel` fields (no recompilation: the copy is made once per scene and settings and cached).
+
+What the settings do and why. Numbers are from MuJoCo 4.0.1 with the reference plans of
+`pregrasp.sim.reference_plans` (`benchmarks/sim.py --sweep`): a credit card (0.76 mm, 5 g)
+dragged 15 cm by four pads pressing ~2.3 N in all, a CD (1.2 mm, 16 g) likewise, and a
+0.4 kg stapler pinched from above and lifted 0.15 m.
+
+* Friction. The paper assumes the fingers grip better than the table: every hand geom gets
+  μ = 1.0 (rubber-like pads); the table–object pairs keep the object's own sliding friction
+  (0.4 by default). MuJoCo combines two geoms' friction coefficients by taking the larger of
+  each, so the object's geoms are given no torsional or rolling friction of their own and
+  condim 3: the hand then decides every hand–object contact. No `priority` is set anywhere
+  (a priority geom's friction would be copied onto the hand's contacts and spoil slides).
+  With the hand at μ 0.5 the card slipped 13 mm and the CD 25 mm instead of 4 and 10.
+* Elliptic friction cones and impratio 10 (friction as hard as the normal direction): with
+  pyramidal cones and impratio 1 the card slipped 103 mm over a 150 mm drag; elliptic with
+  impratio 1, 11 mm; impratio 10, 4 mm; 100, 3.4 mm. The pinched stapler turned 13° in the
+  hand with pyramidal cones, 7° with elliptic ones at impratio 1, 2° with these.
+* Soft-finger pads: the distal pads get condim 6 (sliding, torsional and rolling friction).
+  A capsule tip touches a face at one point; two such points cannot resist a torque about the
+  line through them, and a pinch pivots there (DESIGN.md saw a CD turn 55–80°; the stapler,
+  squeezed with only ~6 N, turned 10–17° about its grasp axis with point contacts or 5 mm of
+  torsion and 4–8° with 10 mm; squeezed with the reference plan's ~20 N, 2° with any).
+  The coefficients (m) stand for a pad's contact patch of radius a ≈ 7 mm: torsion up to
+  about (2/3)·μ·a·N ≈ 5 mm × N, rolling 2 mm × N. On slides they cost ~1.5–2 mm of slip
+  (point contacts: card 2.5 mm, CD 7.7 mm instead of 3.9 and 9.8).
+* Stiff contacts (solref 4 ms, critically damped; solimp 0.95 → 0.99 over 1 mm) on the hand,
+  the table and the object alike. With MuJoCo's defaults (20 ms; 0.9 → 0.95) the pads sank
+  0.76 mm into the 0.76 mm card and touched the table through it (DESIGN.md: 0.9 mm into a
+  CD); with these, 0.19 mm and never. Steady penetration scales with (1 − d)·τ².
+* Time step 1 ms and the implicitfast integrator: the contact time constant must be at
+  least twice the step (MuJoCo's rule for stable soft contacts; `PhysicsSettings` refuses
+  less), and a pad at 0.1 m/s moves 0.1 mm per step. At 2 ms the card slipped 13 mm; 0.5 ms
+  gave 3.1 mm at twice the cost. implicitfast integrates the servos' gains and the
+  joint damping implicitly (the arm's kp 870 / damping 100 servos, the fingers' 10 g links).
+* Newton solver, 100 iterations, tolerance 1e-8: converged contact forces each step. The
+  no-slip pass (`noslip_iterations`) took 1.5 mm off the card's slip at twice the cost; off.
+
+What the settings cannot fix (measured, reported to the owners of `pregrasp.world`):
+
+* The wrist servos (kp 5 N m/rad, from the Shadow Hand model) sag ~0.08 rad under the
+  stapler held 11 cm in front of the wrist, i.e. ~1 cm at the fingertips; with kp 50 the lag
+  fell from 10.7 to 3.2 mm and the slides slipped 2.7 / 5.5 mm (card / CD) instead of 3.9 /
+  9.8 (`wrist_kp` is here for experiments).
+* The fingers' distal joint J0 follows J1 through a tendon with ±1 mm (±0.14 rad) of slack:
+  the first ~0.1 rad of a squeeze folds the fingertip back and presses nothing.
+* The CD's collision model is 16 convex wedges: pads on their seams get contact normals
+  tilted up to 25°, chatter and slip ~10 mm over 15 cm where a one-part card slips ~4 mm.
+"""
+
+from __future__ import annotations
+
+import copy
+import threading
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from pregrasp.world.scene import OBJECT_BODY, TABLE_GEOM, Scene
+
+_INTEGRATORS = {
+    "euler": mujoco.mjtIntegrator.mjINT_EULER,
+    "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
+    "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
+    "rk4": mujoco.mjtIntegrator.mjINT_RK4,
+}
+
+
+@dataclass(frozen=True)
+class PhysicsSettings:
+    """Contact and solver settings for execution (see the module docstring for each value)."""
+
+    timestep: float = 0.001
+    """s; ≤ half the contact time constant, ≤ 0.1 mm of pad travel per step at 0.1 m/s."""
+    integrator: str = "implicitfast"
+    """Implicit in the servo gains and joint damping: stable with stiff position servos."""
+    cone: str = "elliptic"
+    """Friction cone: elliptic (as hard as the normal direction) or pyramidal (MuJoCo default)."""
+    impratio: float = 10.0
+    """Friction-to-normal impedance ratio: a dragged card slipped 4 mm with 10, 11 mm with 1."""
+    iterations: int = 100
+    """Newton iterations per step (at most; converged contact forces, see `tolerance`)."""
+    ls_iterations: int = 50
+    tolerance: float = 1e-8
+    noslip_iterations: int = 0
+    """The no-slip post-pass (0 = off): 1.5 mm less slip on a 15 cm slide for twice the cost."""
+    hand_friction: tuple[float, float, float] = (1.0, 0.005, 0.0001)
+    """Sliding μ, torsional (m) and rolling (m) friction of every hand collision geom."""
+    pad_condim: int = 6
+    """Contact dimension of the distal pads: 6 = sliding + torsional + rolling (soft finger)."""
+    pad_friction: tuple[float, float, float] = (1.0, 0.005, 0.002)
+    """Pads: μ 1.0; torsion 5 mm ≈ (2/3)·μ·a and rolling 2 mm for a ~7.5 mm contact patch."""
+    solref: tuple[float, float] = (0.004, 1.0)
+    """Contact time constant (s) and damping ratio on hand, table and object geoms and pairs."""
+    solimp: tuple[float, float, float, float, float] = (0.95, 0.99, 0.001, 0.5, 2.0)
+    """Impedance 0.95 at contact rising to 0.99 at 1 mm penetration."""
+    wrist_kp: float | None = None
+    """Position gain (N m/rad) of the hands' wrist servos for experiments; None keeps the robot
+    description's (the Shadow Hand model's kp 5: a 0.4 kg object held 11 cm in front of the
+    wrist makes it sag ~0.08 rad, ~1 cm at the fingertips)."""
+    coupling_slack_m: float | None = None
+    """Half-width (m of tendon) of the fingers' J0–J1 coupling tendons; None keeps the model's."""
+    table_object_friction: float | None = None
+    """Override of the table–object sliding μ (None: the object's own friction from the scene)."""
+
+    def __post_init__(self) -> None:
+        if not (self.timestep > 0.0 and self.timestep <= 0.01):
+            raise ValueError(f"PhysicsSettings.timestep must be in (0, 0.01] s, not {self.timestep}")
+        if self.integrator not in _INTEGRATORS:
+            raise ValueError(f"PhysicsSettings.integrator must be one of {', '.join(_INTEGRATORS)}")
+        if self.cone not in ("elliptic", "pyramidal"):
+            raise ValueError("PhysicsSettings.cone must be 'elliptic' or 'pyramidal'")
+        if self.pad_condim not in (1, 3, 4, 6):
+            raise ValueError("PhysicsSettings.pad_condim must be 1, 3, 4 or 6")
+        if self.solref[0] > 0 and self.solref[0] < 2 * self.timestep:
+            raise ValueError(
+                f"PhysicsSettings.solref time constant {self.solref[0]} s is less than twice the time step "
+                f"{self.timestep} s; MuJoCo's contacts go unstable there"
+            )
+
+
+DEFAULT_SETTINGS = PhysicsSettings()
+
+
+@dataclass(frozen=True)
+class GeomGroups:
+    """Collision geoms of a physics model by role (ids)."""
+
+    table: tuple[int, ...]
+    object: tuple[int, ...]
+    hand: dict[str, tuple[int, ...]]  # by side: every collision geom of the hand
+    pads: dict[str, dict[str, int]]  # by side and finger: the distal pad geom
+
+
+def geom_groups(scene: Scene) -> GeomGroups:
+    """The table-top, object, hand and pad geoms of a scene."""
+    m = scene.model
+    robot = scene.robot
+    hand: dict[str, tuple[int, ...]] = {}
+    pads: dict[str, dict[str, int]] = {}
+    for side in robot.sides:
+        root = m.body(f"{side}/hand/{robot.description.hand.root_body}").id
+        ids = []
+        for g in range(m.ngeom):
+            if not (m.geom_contype[g] or m.geom_conaffinity[g]):
+                continue
+            b = int(m.geom_bodyid[g])
+            while b not in (0, root):
+                b = int(m.body_parentid[b])
+            if b == root:
+                ids.append(g)
+        hand[side] = tuple(ids)
+        pads[side] = {finger: m.geom(name).id for finger, name in robot.distal_geoms(side).items()}
+    obj_body = m.body(OBJECT_BODY).id if scene.object is not None else -1
+    objects = tuple(int(g) for g in np.nonzero(m.geom_bodyid == obj_body)[0]) if obj_body >= 0 else ()
+    return GeomGroups(table=(m.geom(TABLE_GEOM).id,), object=objects, hand=hand, pads=pads)
+
+
+def apply_settings(model: mujoco.MjModel, scene: Scene, settings: PhysicsSettings) -> None:
+    """Write `settings` into `model` (a copy of `scene.model`) in place."""
+    opt = model.opt
+    opt.timestep = settings.timestep
+    opt.integrator = _INTEGRATORS[settings.integrator]
+    opt.cone = mujoco.mjtCone.mjCONE_ELLIPTIC if settings.cone == "elliptic" else mujoco.mjtCone.mjCONE_PYRAMIDAL
+    opt.impratio = settings.impratio
+    opt.solver = mujoco.mjtSolver.mjSOL_NEWTON
+    opt.iterations = settings.iterations
+    opt.ls_iterations = settings.ls_iterations
+    opt.tolerance = settings.tolerance
+    opt.noslip_iterations = settings.noslip_iterations
+    groups = geom_groups(scene)
+    stiff = [*groups.table, *groups.object, *(g for ids in groups.hand.values() for g in ids)]
+    for g in stiff:
+        model.geom_solref[g] = settings.solref
+        model.geom_solimp[g] = settings.solimp
+        model.geom_priority[g] = 0
+    for ids in groups.hand.values():
+        for g in ids:
+            model.geom_friction[g] = settings.hand_friction
+    for pads in groups.pads.values():
+        for g in pads.values():
+            model.geom_friction[g] = settings.pad_friction
+            model.geom_condim[g] = settings.pad_condim
+    # MuJoCo takes the larger condim and the larger of each friction coefficient of two geoms:
+    # the object's geoms are made point contacts with no torsional or rolling friction of their
+    # own, so that the hand decides those (its table contact is the explicit pair below).
+    for g in groups.object:
+        model.geom_condim[g] = 3
+        model.geom_friction[g, 1:] = 0.0
+    if settings.wrist_kp is not None:
+        for a in wrist_actuators(model, scene):
+            model.actuator_gainprm[a, 0] = settings.wrist_kp
+            model.actuator_biasprm[a, 1] = -settings.wrist_kp
+    if settings.coupling_slack_m is not None:
+        for t in coupling_tendons(model):
+            model.tendon_range[t] = (-settings.coupling_slack_m, settings.coupling_slack_m)
+    # The table–object pairs (one per convex part): stiff like the geoms, the object's friction.
+    object_geoms = set(groups.object)
+    for p in range(model.npair):
+        if int(model.pair_geom1[p]) in object_geoms or int(model.pair_geom2[p]) in object_geoms:
+            model.pair_solref[p] = settings.solref
+            model.pair_solimp[p] = settings.solimp
+            if settings.table_object_friction is not None:
+                mu = settings.table_object_friction
+                model.pair_friction[p, :2] = mu
+
+
+def wrist_actuators(model: mujoco.MjModel, scene: Scene) -> tuple[int, ...]:
+    """The servos of the hands' wrist joints."""
+    wrists = {model.joint(j).id for side in scene.robot.sides for j in scene.robot.wrist_joints(side)}
+    return tuple(a for a in range(model.nu) if int(model.actuator_trnid[a, 0]) in wrists)
+
+
+def coupling_tendons(model: mujoco.MjModel) -> tuple[int, ...]:
+    """Tendons that couple two joints within a narrow range (the Shadow Hand's J0 to its J1:
+    0.00705 q_J0 − 0.00805 q_J1 within ±1 mm, i.e. ±0.14 rad of play on J0)."""
+    out = []
+    for t in range(model.ntendon):
+        narrow = model.tendon_limited[t] and model.tendon_range[t, 1] - model.tendon_range[t, 0] < 0.01
+        if model.tendon_num[t] == 2 and narrow and model.tendon_range[t, 0] < 0.0 < model.tendon_range[t, 1]:
+            out.append(t)
+    return tuple(out)
+
+
+_cache: dict[tuple[int, PhysicsSettings], tuple[Scene, mujoco.MjModel]] = {}
+_cache_lock = threading.Lock()
+_CACHE_SIZE = 16
+
+
+def physics_model(scene: Scene, settings: PhysicsSettings = DEFAULT_SETTINGS) -> mujoco.MjModel:
+    """The scene's model with execution settings (a cached copy; the scene's own model is untouched).
+
+    Treat the returned model as read-only: it is shared by every execution of this scene."""
+    key = (id(scene), settings)
+    with _cache_lock:
+        hit = _cache.get(key)
+        if hit is not None and hit[0] is scene:
+            return hit[1]
+    model = copy.copy(scene.model)
+    apply_settings(model, scene, settings)
+    with _cache_lock:
+        if len(_cache) >= _CACHE_SIZE:
+            _cache.pop(next(iter(_cache)))
+        _cache[key] = (scene, model)  # the scene is kept alive so that its id is not reused
+    return model
