@@ -125,6 +125,7 @@ class HandDescription:
     fingers: tuple[FingerDescription, ...]
     finger_kp: float | None
     model_side: str
+    wrist_kp: float | None = None
 
     @property
     def finger_joints(self) -> tuple[str, ...]:
@@ -309,6 +310,9 @@ def _read_hand(table: _Table) -> HandDescription:
     finger_kp = table.get("finger_kp", float, None)
     if finger_kp is not None and not finger_kp > 0:
         raise RobotDescriptionError(f"{table.path.name}: hand.finger_kp must be positive")
+    wrist_kp = table.get("wrist_kp", float, None)
+    if wrist_kp is not None and not wrist_kp > 0:
+        raise RobotDescriptionError(f"{table.path.name}: hand.wrist_kp must be positive")
     model_side = table.get("model_side", str, "right")
     if model_side not in SIDES:
         raise RobotDescriptionError(f"{table.path.name}: hand.model_side must be 'right' or 'left'")
@@ -321,6 +325,7 @@ def _read_hand(table: _Table) -> HandDescription:
         fingers=tuple(fingers),
         finger_kp=finger_kp,
         model_side=model_side,
+        wrist_kp=wrist_kp,
     )
     table.finish()
     return hand
@@ -415,12 +420,13 @@ def _prepare_hand(description: RobotDescription, side: str, kinematic_only: bool
         palm = spec.body(hand.palm_body)
         for child in list(palm.bodies):
             spec.delete(child)
-    elif hand.finger_kp is not None:
+    else:
         wrist = {prefix + j for j in hand.wrist_joints}
         for actuator in spec.actuators:
-            if actuator.target not in wrist:
-                actuator.gainprm[0] = hand.finger_kp
-                actuator.biasprm[1] = -hand.finger_kp
+            kp = hand.wrist_kp if actuator.target in wrist else hand.finger_kp
+            if kp is not None:
+                actuator.gainprm[0] = kp
+                actuator.biasprm[1] = -kp
     return root
 
 
