@@ -37,7 +37,7 @@ class PlanPhase:
     """One phase of the motion: its name, what it does and its joint trajectory."""
 
     name: str
-    kind: str  # shape | approach | reach | press | slide | release | retreat | transfer | close | lift
+    kind: str  # one of pregrasp.sim.execute.PHASE_KINDS
     trajectory: JointTrajectory
     object_moves: bool = False  # the object is planned to move with the hand (slide, lift)
 

@@ -50,7 +50,7 @@ STRATEGIES = ("pregrasp", "direct")
 @dataclass(frozen=True)
 class PlannerConfig:
     time_budget_s: float = 20.0  # the whole plan
-    grasp_time_s: float = 2.0  # one grasp type's search (the paper's direct planner used 20 s)
+    grasp_time_s: float = 3.0  # one grasp type's search (the paper's direct planner used 20 s)
     motion_time_s: float = 1.0  # one RRT-Connect query
     other_targets: int = 2  # §4.6: the same manipulation toward other poses in F
     restarts: int = 1  # §4.2: partial manipulations by Q_m, then phase 2 again
@@ -320,13 +320,13 @@ class _TrajectoryBuilder:
             sides = [h.side for h in adapted.hands]
             names = self._joints(sides)
             template = {k: v for h in adapted.hands for k, v in h.template_hand_q.items()}
-            self._straight("shape preshape", "shape", names, template)
+            self._straight("shape preshape", "preshape", names, template)
             start_q = {k: v for h in adapted.hands for k, v in self._ik_joint_values(h.side, h.start_arm_q).items()}
             self._planned("approach preshape", "approach", names, start_q, object_pose)
             contact_q = {k: v for h in adapted.hands for k, v in self._ik_joint_values(h.side, h.arm_q).items()}
-            self._straight("reach object", "reach", names, contact_q)
+            self._straight("reach object", "approach", names, contact_q)
             pressed = {k: v for h in adapted.hands for k, v in h.hand_q.items()}
-            self._straight("press fingers", "press", names, _squeezed(self.robot, pressed, cfg.squeeze * 0.5))
+            self._straight("press fingers", "squeeze", names, _squeezed(self.robot, pressed, cfg.squeeze * 0.5))
             waypoints = np.array([
                 np.concatenate([np.concatenate([slide.arm_paths[s][k], self._vector(self.robot.finger_joints(s))]) for s in sides])
                 for k in range(len(slide.object_poses))
@@ -340,9 +340,9 @@ class _TrajectoryBuilder:
         names = self._joints(sides)
         opened = {k: v for h in grasp.hands for k, v in h.open_hand_q.items()}
         approach_q = {k: v for h in grasp.hands for k, v in self._ik_joint_values(h.side, h.approach_arm_q).items()}
-        self._planned("to grasp", "transfer", names, {**opened, **approach_q}, object_pose)
+        self._planned("to grasp", "move", names, {**opened, **approach_q}, object_pose)
         grasp_q = {k: v for h in grasp.hands for k, v in self._ik_joint_values(h.side, h.arm_q).items()}
-        self._straight("grasp approach", "reach", names, grasp_q)
+        self._straight("grasp approach", "grasp", names, grasp_q)
         closed = {k: v for h in grasp.hands for k, v in h.hand_q.items()}
         self._straight("close hand", "close", names, _squeezed(self.robot, closed, cfg.squeeze))
         self._lift(grasp, names, object_pose)

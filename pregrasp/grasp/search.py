@@ -68,7 +68,7 @@ class GraspSearchConfig:
     grid: int = 3
     refinements: int = 1
     reach_radius: float = 1.10
-    max_candidates: int = 400
+    max_candidates: int = 600
     time_limit_s: float = 2.0
 
 
@@ -181,11 +181,14 @@ class GraspSearch:
         turns = cfg.turns * density
         down = np.array([0.0, 0.0, -1.0])
         poses: list[tuple[float, Pose]] = []
+        hull = np.asarray(obj.mesh.convex_hull.vertices) @ rot.T  # object points about the centre, world axes
         for n in self._side_normals(approach, object_pose):
             e1, e2 = _orthonormal(n)
-            depth = float(np.abs(rot.T @ n) @ (ext / 2))  # centre to the side along n
-            span1 = float(np.abs(rot.T @ e1) @ (ext / 2))
-            span2 = float(np.abs(rot.T @ e2) @ (ext / 2))
+            # the object's support along n, e1, e2: exact for any shape (a disc turned by 45° is
+            # still 6 cm deep, its bounding box is not)
+            depth = float(np.max(hull @ n))
+            span1 = float(np.max(np.abs(hull @ e1)))
+            span2 = float(np.max(np.abs(hull @ e2)))
             offsets = np.linspace(-0.5, 0.5, grid) if grid > 1 else np.zeros(1)
             side_face = abs(n[2]) < 0.5
             for tilt in (cfg.tilts_deg if side_face else (0.0,)):
