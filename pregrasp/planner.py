@@ -130,7 +130,11 @@ class Planner:
                 types = {g.name: g for p in category.preshapes for g in self.db.final_grasp_types(p, region)}
                 grasp = self._grasp(list(types.values()), pose, started)
                 if grasp.success:
-                    return self._build(pose, pose, None, None, None, grasp, category, name, bounds, "pregrasp", seed, started)
+                    try:
+                        return self._build(pose, pose, None, None, None, grasp, category, name, bounds, "pregrasp", seed, started)
+                    except PlanningFailure as failure:
+                        failures.append(f"in {region} already, grasp found, but {failure}")
+                        continue
                 failures.append(f"in {region} already but {grasp.reason}")
         current = pose
         for restart in range(self.config.restarts + 1):
@@ -167,8 +171,12 @@ class Planner:
                         grasp = self._grasp(types, slide.target, started)
                         self.grasps.seeds = {}
                         if grasp.success:
-                            return self._build(pose, slide.target, adapted, slide, preshape.name, grasp, category, manipulation.name,
-                                               bounds, "pregrasp", seed, started)
+                            try:
+                                return self._build(pose, slide.target, adapted, slide, preshape.name, grasp, category, manipulation.name,
+                                                   bounds, "pregrasp", seed, started)
+                            except PlanningFailure as failure:  # the arm motions between the phases failed: go on searching
+                                failures.append(f"{adapted.name}/{manipulation.name}: {failure}")
+                                continue
                         failures.append(f"{adapted.name}/{manipulation.name}: slid, but {grasp.reason}")
             # §4.2: no manipulation reached F — perform the best partial one and adapt again there
             if best_partial is None or restart == self.config.restarts:
@@ -189,7 +197,11 @@ class Planner:
                 break
             grasp = self._grasp([types[i]], pose, started)
             if grasp.success:
-                return self._build(pose, pose, None, None, None, grasp, None, None, None, "direct", seed, started)
+                try:
+                    return self._build(pose, pose, None, None, None, grasp, None, None, None, "direct", seed, started)
+                except PlanningFailure as failure:
+                    reasons.append(f"{types[i].name}: grasp found, but {failure}")
+                    continue
             reasons.append(f"{types[i].name}: {grasp.reason}")
         raise PlanningFailure("no stable, reachable, collision-free grasp: " + "; ".join(reasons))
 
@@ -354,7 +366,11 @@ class _TrajectoryBuilder:
         for side in sides:
             palm = self.query.palm_pose(side)
             back = Pose(palm.pos + np.array([0.0, 0.0, self.p.config.retreat]), palm.rot)
-            result = arm_ik(self.robot, side).solve(back, seed=self._vector(self.robot.ik_joints(side)))
+            def free(q: np.ndarray, side: str = side) -> bool:
+                self.query.set_arm(side, q)
+                return not self.query.in_collision()
+
+            result = arm_ik(self.robot, side).solve(back, seed=self._vector(self.robot.ik_joints(side)), accept=free)
             if not result.success:
                 raise PlanningFailure(f"the {side} hand cannot retreat from the object after the slide")
             goal.update(self._ik_joint_values(side, result.q))

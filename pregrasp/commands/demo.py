@@ -1,8 +1,8 @@
-"""`pregrasp demo`: the main job on a CD lying mid-table.
+"""`pregrasp demo`: the main job — a CD lying mid-table, slid to the table edge, grasped, lifted.
 
-Until the planner lands, the demo builds the scene (robot, table, CD), checks the kinematic
-primitives on it and renders it; later phases extend it to plan, execute and film the
-acquisition.
+Plans the acquisition with the pre-grasp strategy (all four phases), writes the plan and an
+animation of the planned motion, then executes the plan in MuJoCo physics, judges it and films
+the execution.
 """
 
 from __future__ import annotations
@@ -15,10 +15,15 @@ from pathlib import Path
 import numpy as np
 
 from pregrasp.commands import CommandResult
-from pregrasp.commands.scene import render_scene_image
+from pregrasp.commands.plan import plan_text
+from pregrasp.commands.simulate import Film, verdict_text
 from pregrasp.errors import OutputPathError
-from pregrasp.sim.render import save_png
-from pregrasp.world.kinematics import Pose, SceneQuery, arm_ik
+from pregrasp.knowledge.loader import load_database
+from pregrasp.planner import Planner
+from pregrasp.sim.render import view_of
+from pregrasp.sim.replay import frames
+from pregrasp.sim.run_plan import execute_plan
+from pregrasp.sim.video import write_frames
 from pregrasp.world.objects import load_library_object
 from pregrasp.world.robot import load_robot
 from pregrasp.world.scene import TablePose, scene_for
@@ -27,9 +32,15 @@ DEMO_POSE = TablePose(0.75, -0.35, 0.4)
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
-    parser = subparsers.add_parser("demo", help="the main job: a CD lying mid-table")
+    parser = subparsers.add_parser("demo", help="the main job: a CD lying mid-table, slid to the edge, grasped, lifted")
     parser.add_argument("--out-dir", default="demo_output", help="folder for the demo's files (default: demo_output)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--no-video", action="store_true", help="skip filming the physics execution (faster)")
     return parser
+
+
+def _log(message: str) -> None:
+    print(f"pregrasp demo: {message}", file=sys.stderr, flush=True)
 
 
 def run(args: argparse.Namespace) -> CommandResult:
@@ -37,39 +48,34 @@ def run(args: argparse.Namespace) -> CommandResult:
     if out_dir.exists() and not out_dir.is_dir():
         raise OutputPathError(f"--out-dir {out_dir}: exists and is not a folder")
     started = time.perf_counter()
-    print("pregrasp demo: building the scene (humanoid, table, CD) ...", file=sys.stderr)
-    robot = load_robot()
-    cd = load_library_object("cd")
-    scene = scene_for(cd, robot)
+    _log("building the scene (humanoid, table, CD) ...")
+    scene = scene_for(load_library_object("cd"), load_robot())
     scene.check_pose(DEMO_POSE)
-    query = SceneQuery(scene)
-    query.set_object(DEMO_POSE)
-    ik = arm_ik(robot, "right")
-    palm = query.palm_pose("right")
-    # A reachability probe: the right palm 10 cm above the CD, fingers forward, palm down.
-    target_rot = np.column_stack([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])
-    probe = ik.solve(Pose(np.array([DEMO_POSE.x, DEMO_POSE.y, scene.table.top_z + 0.10]), target_rot), restarts=5)
+    _log("planning (classify, adapt preshapes, slide, final grasp, arm motions) ...")
+    plan = Planner(scene, load_database()).plan(DEMO_POSE, "pregrasp", args.seed)
     out_dir.mkdir(parents=True, exist_ok=True)
-    image_path = out_dir / "scene.png"
-    save_png(render_scene_image(scene, DEMO_POSE, 960, 720), image_path)
+    files = {"plan": str(plan.save(out_dir / "plan.json", force=True))}
+    payload: dict = {"plan": plan.summary(), "files": files}
+    lines = [plan_text(plan)]
+    if plan.success:
+        _log("rendering the planned motion ...")
+        points = [np.array([DEMO_POSE.x, DEMO_POSE.y, scene.table.top_z]), np.array([plan.final_pose.x, plan.final_pose.y, scene.table.top_z + 0.15])]
+        view = view_of(points, margin=0.5)
+        animation = out_dir / "planned.gif"
+        write_frames(scene.model, (d for _, _, d in frames(scene, plan, fps=5.0)), view, animation, 5.0, width=480, height=360)
+        files["planned_animation"] = str(animation)
+        _log("executing the plan in physics and judging it ...")
+        film = None if args.no_video else Film(scene)
+        _, verdict = execute_plan(scene, plan, disturbance=True, observer=film)
+        payload["physics"] = verdict.to_dict()
+        lines.append(verdict_text(verdict))
+        if film is not None:
+            _log("writing the video of the execution ...")
+            video = out_dir / "execution.mp4"
+            film.write(plan, video)
+            files["execution_video"] = str(video)
     elapsed = time.perf_counter() - started
-    payload = {
-        "object": cd.name,
-        "pose": {"x": DEMO_POSE.x, "y": DEMO_POSE.y, "yaw": DEMO_POSE.yaw},
-        "palm_home_m": [round(float(v), 4) for v in palm.pos],
-        "reach_probe": {"success": probe.success, "position_error_m": probe.position_error, "iterations": probe.iterations},
-        "files": {"scene": str(image_path)},
-        "elapsed_s": elapsed,
-        "planner": "not yet available: this demo renders the scene",
-    }
-    text = "\n".join(
-        [
-            f"CD ({cd.mass * 1000:.0f} g, {cd.extents[0] * 1000:.0f} x {cd.extents[1] * 1000:.0f} x {cd.extents[2] * 1000:.1f} mm) "
-            f"at x={DEMO_POSE.x} y={DEMO_POSE.y} yaw={DEMO_POSE.yaw}",
-            f"right palm 10 cm above it reachable: {probe.success} (IK error {probe.position_error * 1000:.2f} mm)",
-            f"scene image: {image_path}",
-            "the planner is not built yet: this demo shows the world it will plan in",
-            f"done in {elapsed:.1f} s",
-        ]
-    )
-    return CommandResult(payload=payload, text=text)
+    payload["elapsed_s"] = elapsed
+    lines += [f"{name}: {path}" for name, path in files.items()]
+    lines.append(f"done in {elapsed:.1f} s")
+    return CommandResult(payload=payload, text="\n".join(lines), exit_code=0 if plan.success else 1)
