@@ -114,14 +114,6 @@ def test_json_error_is_one_object(tmp_path, capsys):
     assert json.loads(stdout)["exit_code"] == 2
 
 
-def test_demo_writes_the_scene(tmp_path, capsys):
-    code, stdout, _ = _run(["demo", "--out-dir", str(tmp_path / "demo"), "--json"], capsys)
-    assert code == 0
-    payload = json.loads(stdout)
-    assert payload["reach_probe"]["success"] is True
-    assert Path(payload["files"]["scene"]).stat().st_size > 10_000
-
-
 def test_console_script_version_and_usage_errors():
     result = subprocess.run([sys.executable, "-m", "pregrasp.cli", "--version"], capture_output=True, text=True)
     assert result.returncode == 0 and result.stdout.startswith("pregrasp ")

@@ -1,0 +1,125 @@
+"""The planner end to end (issue 5): the CD mid-table, a box already in its region, plan files."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from pregrasp.cli import main
+from pregrasp.knowledge.loader import load_database
+from pregrasp.plan import Plan, PlanFileError
+from pregrasp.planner import Planner, PlannerConfig
+from pregrasp.world.objects import load_library_object
+from pregrasp.world.scene import TablePose, scene_for
+
+CD_MID_TABLE = TablePose(0.75, -0.35, 0.4)
+
+
+@pytest.fixture(scope="module")
+def cd_planner():
+    return Planner(scene_for(load_library_object("cd")), load_database(), PlannerConfig(grasp_time_s=3.0, time_budget_s=20.0))
+
+
+@pytest.fixture(scope="module")
+def cd_plan(cd_planner):
+    return cd_planner.plan(CD_MID_TABLE, "pregrasp", seed=0)
+
+
+def test_cd_mid_table_is_slid_to_the_edge_and_grasped(cd_plan):
+    assert cd_plan.success, cd_plan.failure
+    assert cd_plan.slid and cd_plan.category == "flat" and cd_plan.manipulation == "slide_to_table_edge"
+    assert cd_plan.epsilon > 0.0
+    region = cd_plan.final_region
+    assert region["x_min"] <= cd_plan.final_pose.x <= region["x_max"]
+    assert region["y_min"] <= cd_plan.final_pose.y <= region["y_max"]
+    # the edge band: the CD overhangs the near table edge (x = 0.30) by 30–45 % of its 12 cm
+    overhang = (0.30 - (cd_plan.final_pose.x - 0.06)) / 0.12
+    assert 0.29 <= overhang <= 0.46
+    kinds = [p.kind for p in cd_plan.phases]
+    assert "slide" in kinds and kinds[-1] == "lift"
+    for name in ("pregrasp", "grasp", "trajectory", "total"):
+        assert cd_plan.timings_s[name] >= 0.0
+
+
+def test_cd_mid_table_has_no_direct_grasp(cd_planner):
+    """The direct baseline fails for reasons from the geometry: a 1.2 mm disc flat on the table
+    offers no collision-free force-closure grasp."""
+    direct = cd_planner.plan(CD_MID_TABLE, "direct", seed=0)
+    assert not direct.success
+    assert "no stable, reachable, collision-free grasp" in direct.failure
+    assert direct.phases == ()
+
+
+def test_box_already_in_its_region_is_not_slid():
+    planner = Planner(scene_for(load_library_object("stapler")), load_database())
+    bounds = planner._regions(planner._category(), TablePose(0.5, -0.35, 0.0))["slide_to_right_shoulder"]
+    inside = TablePose((bounds.x_min + bounds.x_max) / 2, (bounds.y_min + bounds.y_max) / 2, 0.3)
+    plan = planner.plan(inside, "pregrasp", seed=0)
+    assert plan.success, plan.failure
+    assert not plan.slid and plan.final_pose == inside
+    assert "slide" not in [p.kind for p in plan.phases]
+
+
+def test_plan_json_round_trip(cd_plan, tmp_path):
+    path = cd_plan.save(tmp_path / "plan.json")
+    again = Plan.load(path)
+    assert again.to_dict() == cd_plan.to_dict()
+
+
+def test_same_seed_gives_the_same_plan(cd_planner, cd_plan):
+    again = cd_planner.plan(CD_MID_TABLE, "pregrasp", seed=0)
+    a, b = cd_plan.to_dict(), again.to_dict()
+    for d in (a, b):
+        d.pop("timings_s")
+    assert json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)
+
+
+def test_bad_plan_files(cd_plan, tmp_path, capsys):
+    missing = tmp_path / "missing.json"
+    with pytest.raises(PlanFileError, match="does not exist"):
+        Plan.load(missing)
+    good = cd_plan.save(tmp_path / "plan.json")
+    text = good.read_text()
+    truncated = tmp_path / "truncated.json"
+    truncated.write_text(text[: len(text) // 2])
+    with pytest.raises(PlanFileError, match="not valid JSON"):
+        Plan.load(truncated)
+    other = tmp_path / "v0.json"
+    other.write_text(text.replace('"schema_version": 1', '"schema_version": 0'))
+    with pytest.raises(PlanFileError, match="schema_version 0"):
+        Plan.load(other)
+    robot = tmp_path / "robot.json"
+    robot.write_text(text.replace('"robot": "humanoid_panda_shadow"', '"robot": "another_robot"'))
+    out = tmp_path / "x.png"
+    assert main(["render", str(robot), "--out", str(out)]) == 2
+    assert "for robot 'another_robot'" in capsys.readouterr().err and not out.exists()
+    data = json.loads(text)
+    data["phases"][4]["trajectory"]["positions"][3][0] += 1.0  # a 1 rad jump inside the slide
+    jump = tmp_path / "jump.json"
+    jump.write_text(json.dumps(data))
+    with pytest.raises(PlanFileError, match="jumps"):
+        Plan.load(jump)
+
+
+def test_plan_command_never_overwrites(tmp_path, capsys):
+    out = tmp_path / "plan.json"
+    out.write_text("keep")
+    assert main(["plan", "cd", "--pose", "0.75", "-0.35", "0.4", "--out", str(out)]) == 2
+    assert "exists; pass --force" in capsys.readouterr().err
+    assert out.read_text() == "keep"
+
+
+def test_plan_command_out_of_reach_is_a_failed_plan(capsys):
+    code = main(["plan", "cd", "--pose", "1.3", "0.9", "0", "--json"])
+    payload = json.loads(capsys.readouterr().out)
+    assert code == 1
+    assert payload["success"] is False and "no reachable starting pose" in payload["failure"]
+
+
+def test_plan_command_bad_input(capsys):
+    assert main(["plan", "cd", "--pose", "0.1", "0", "0"]) == 2
+    assert "leaves the table top" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exit_info:
+        main(["plan", "cd", "--pose", "0.75", "-0.35", "0", "--strategy", "teleport"])
+    assert exit_info.value.code == 2
