@@ -26,13 +26,12 @@ import mujoco  # noqa: E402
 
 from pregrasp.adapt.database import adaptation_config, category_inputs  # noqa: E402
 from pregrasp.adapt.preshapes import PreshapeAdapter, adapt_preshapes  # noqa: E402
-from pregrasp.bench.protocol import sample_poses  # noqa: E402
+from pregrasp.bench.protocol import TABLE2_OBJECTS, sample_poses  # noqa: E402
 from pregrasp.classify.classifier import classify  # noqa: E402
 from pregrasp.knowledge.loader import load_database  # noqa: E402
 from pregrasp.world.objects import load_library_object  # noqa: E402
 from pregrasp.world.scene import scene_for  # noqa: E402
 
-TEST_OBJECTS = ("cd", "ruler_15cm", "baseball_bat", "stapler", "dictionary", "food_container", "cookie_tin", "water_jug")
 
 
 def main() -> None:
@@ -44,7 +43,7 @@ def main() -> None:
     db = load_database()
     rows = []
     all_times = []
-    for name in TEST_OBJECTS:
+    for name in TABLE2_OBJECTS:
         obj = load_library_object(name)
         scene = scene_for(obj)
         category = db.category_for(classify(obj.mesh, obj.mass).category)

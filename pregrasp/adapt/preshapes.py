@@ -30,7 +30,7 @@ import numpy as np
 from pregrasp.adapt.fingers import FingerAdaptation, FingerContact, adapt_fingers
 from pregrasp.adapt.rating import PreshapeScore, PreshapeWeights, finger_force_capacity, preshape_score, pushing_force_needed
 from pregrasp.adapt.starting_poses import StartingPose, StartingPoseTemplate, starting_poses
-from pregrasp.world.kinematics import Pose, SceneQuery, arm_ik, finger_chains
+from pregrasp.world.kinematics import Pose, SceneQuery, arm_ik, finger_chains, set_hand
 from pregrasp.world.scene import Scene, TablePose
 
 HAND_FRICTION = 1.0  # hand–object friction (the Shadow Hand model's geoms, DESIGN.md)
@@ -153,10 +153,7 @@ class PreshapeAdapter:
         return values
 
     def _set_hand(self, side: str, values: Mapping[str, float]) -> None:
-        for chain in self._chains[side]:
-            q = np.array([values.get(j, 0.0) for j in chain.joints])
-            self.query.set_qpos(chain.qpos, chain.expand(q[chain.free]), forward=False)
-        self.query.forward()
+        set_hand(self.query, self._chains[side], values)
 
     def _arm_collision_free(self, side: str, at_contact: bool) -> bool:
         """At the contact pose the hand reaches into the object and its fingers are adapted next:

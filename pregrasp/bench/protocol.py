@@ -19,6 +19,8 @@ from pregrasp.errors import PoseError
 from pregrasp.world.kinematics import Pose, SceneQuery, arm_ik
 from pregrasp.world.scene import Scene, TablePose
 
+TABLE2_OBJECTS = ("cd", "ruler_15cm", "baseball_bat", "stapler", "dictionary", "food_container", "cookie_tin", "water_jug")
+"""The eight test objects of the paper's Table 2 (two per category)."""
 REGION_DEPTH = 0.6  # m along x, from the near table edge
 REGION_WIDTH = 1.2  # m along y
 REGION_SHIFT = -0.4  # m: the region's centre is 0.4 m to the robot's right

@@ -11,13 +11,12 @@ from pregrasp.adapt.database import adaptation_config, category_inputs
 from pregrasp.adapt.preshapes import AdaptedPreshape, PreshapeAdapter, adapt_preshapes
 from pregrasp.classify.classifier import classify
 from pregrasp.commands import CommandResult
-from pregrasp.commands.common import add_pose_argument, add_robot_argument, pose_from_args, robot_from_args
+from pregrasp.commands.common import add_pose_argument, add_robot_argument, scene_from_args
 from pregrasp.knowledge.loader import load_database
 from pregrasp.knowledge.schema import VARIANTS
 from pregrasp.sim.render import check_output_path, render_frame, renderer, save_png, view_of
 from pregrasp.world.kinematics import Pose, SceneQuery
-from pregrasp.world.objects import add_object_arguments, resolve_object
-from pregrasp.world.scene import scene_for
+from pregrasp.world.objects import add_object_arguments
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -60,18 +59,12 @@ def show_adaptation(query: SceneQuery, adapted: AdaptedPreshape) -> None:
     """Put the robot of `query` in the adapted preshape (arms at their contact poses, fingers adapted)."""
     for hand in adapted.hands:
         query.set_arm(hand.side, np.asarray(hand.arm_q))
-        names = list(hand.hand_q)
-        index = np.array([query.model.jnt_qposadr[query.model.joint(n).id] for n in names])
-        query.set_qpos(index, np.array([hand.hand_q[n] for n in names]))
+        query.set_joints(hand.hand_q)
 
 
 def run(args: argparse.Namespace) -> CommandResult:
     render_path = check_output_path(args.render, (".png",), args.force) if args.render else None
-    obj = resolve_object(args.object, args.mesh, args.mass, args.units)
-    robot = robot_from_args(args)
-    pose = pose_from_args(args)
-    scene = scene_for(obj, robot)
-    scene.check_pose(pose)
+    obj, robot, pose, scene = scene_from_args(args)
     db = load_database(variant=args.variant, available_hands=robot.sides)
     classification = classify(obj.mesh, obj.mass)
     category = db.category_for(classification.category)

@@ -38,6 +38,20 @@ def pose_from_args(args: argparse.Namespace) -> TablePose:
     return TablePose(*values)
 
 
+def scene_from_args(args: argparse.Namespace):
+    """(object, robot, pose, scene) of a command's object, --robot and --pose arguments; the pose
+    is checked (on the table, clear of the robot)."""
+    from pregrasp.world.objects import resolve_object
+    from pregrasp.world.scene import scene_for
+
+    obj = resolve_object(args.object, args.mesh, args.mass, args.units)
+    robot = robot_from_args(args)
+    pose = pose_from_args(args)
+    scene = scene_for(obj, robot)
+    scene.check_pose(pose)
+    return obj, robot, pose, scene
+
+
 def positive_int(text: str) -> int:
     try:
         value = int(text)

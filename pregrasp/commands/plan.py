@@ -6,14 +6,13 @@ import argparse
 import sys
 
 from pregrasp.commands import CommandResult
-from pregrasp.commands.common import add_pose_argument, add_robot_argument, pose_from_args, robot_from_args
+from pregrasp.commands.common import add_pose_argument, add_robot_argument, scene_from_args
 from pregrasp.knowledge.loader import load_database
 from pregrasp.knowledge.schema import VARIANTS
 from pregrasp.planner import STRATEGIES, Planner, PlannerConfig
 from pregrasp.plan import Plan
 from pregrasp.sim.render import check_output_path
-from pregrasp.world.objects import add_object_arguments, resolve_object
-from pregrasp.world.scene import scene_for
+from pregrasp.world.objects import add_object_arguments
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -31,11 +30,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 
 
 def make_plan(args: argparse.Namespace) -> tuple[Plan, object]:
-    obj = resolve_object(args.object, args.mesh, args.mass, args.units)
-    robot = robot_from_args(args)
-    pose = pose_from_args(args)
-    scene = scene_for(obj, robot)
-    scene.check_pose(pose)
+    obj, robot, pose, scene = scene_from_args(args)
     db = load_database(variant=args.variant, available_hands=robot.sides)
     print(f"pregrasp plan: {obj.name} at x={pose.x:g} y={pose.y:g} yaw={pose.yaw:g}, strategy {args.strategy} ...", file=sys.stderr)
     planner = Planner(scene, db, PlannerConfig(time_budget_s=args.budget))

@@ -7,11 +7,10 @@ import argparse
 import numpy as np
 
 from pregrasp.commands import CommandResult
-from pregrasp.commands.common import add_pose_argument, add_robot_argument, pose_from_args, positive_int, robot_from_args
+from pregrasp.commands.common import add_pose_argument, add_robot_argument, positive_int, scene_from_args
 from pregrasp.sim.render import check_output_path, render_frame, renderer, save_png, view_of
 from pregrasp.world.kinematics import SceneQuery
-from pregrasp.world.objects import add_object_arguments, resolve_object
-from pregrasp.world.scene import scene_for
+from pregrasp.world.objects import add_object_arguments
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -38,11 +37,7 @@ def render_scene_image(scene, pose, width: int, height: int) -> np.ndarray:
 
 def run(args: argparse.Namespace) -> CommandResult:
     out = check_output_path(args.out, (".png",), args.force)
-    obj = resolve_object(args.object, args.mesh, args.mass, args.units)
-    robot = robot_from_args(args)
-    pose = pose_from_args(args)
-    scene = scene_for(obj, robot)
-    scene.check_pose(pose)
+    obj, robot, pose, scene = scene_from_args(args)
     image = render_scene_image(scene, pose, args.width, args.height)
     save_png(image, out)
     payload = {

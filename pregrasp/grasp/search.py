@@ -31,7 +31,7 @@ import numpy as np
 from pregrasp.grasp.closing import close_fingers
 from pregrasp.knowledge.schema import GraspType
 from pregrasp.grasp.contacts import GraspContact, carries_weight, grasp_contacts, grasp_epsilon
-from pregrasp.world.kinematics import Pose, SceneQuery, arm_ik, finger_chains
+from pregrasp.world.kinematics import Pose, SceneQuery, arm_ik, finger_chains, set_hand
 from pregrasp.world.scene import TablePose, yaw_rotation
 
 SIDE_NORMALS = {  # outward normals of the object's sides, in the world frame at the final pose
@@ -230,10 +230,7 @@ class GraspSearch:
         return opened, closed
 
     def _set_hand(self, side: str, values: Mapping[str, float]) -> None:
-        for chain in self._chains[side]:
-            q = np.array([values.get(j, 0.0) for j in chain.joints])
-            self.query.set_qpos(chain.qpos, chain.expand(q[chain.free]), forward=False)
-        self.query.forward()
+        set_hand(self.query, self._chains[side], values)
 
     def _place_hand(self, side: str, palm: Pose, opened: Mapping[str, float]) -> tuple[np.ndarray, np.ndarray, Pose] | None:
         cfg = self.config

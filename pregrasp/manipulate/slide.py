@@ -138,12 +138,8 @@ class SlidePlanner:
         return best
 
     def _set_hands(self, hand_q: dict[str, dict[str, float]]) -> None:
-        m = self.query.model
         for values in hand_q.values():
-            names = list(values)
-            index = np.array([m.jnt_qposadr[m.joint(n).id] for n in names])
-            self.query.set_qpos(index, np.array([values[n] for n in names]), forward=False)
-        self.query.forward()
+            self.query.set_joints(values)
 
     def _slide(self, sides: Sequence[str], arm_q: dict[str, np.ndarray], hold: dict[str, Pose], start: TablePose, target: TablePose) -> SlidePlan:
         # the end pose first: cheap rejection of unreachable targets

@@ -12,7 +12,7 @@ thumb is on +x for a right hand, on -x for the (mirrored) left hand.
 from __future__ import annotations
 
 import functools
-from collections.abc import Callable, Collection
+from collections.abc import Callable, Collection, Mapping
 from dataclasses import dataclass
 
 import mink
@@ -318,6 +318,15 @@ def finger_chains(scene: Scene, side: str) -> tuple[FingerChain, ...]:
     return tuple(chains)
 
 
+def set_hand(query: SceneQuery, chains: tuple[FingerChain, ...], values: Mapping[str, float]) -> None:
+    """Put a hand's fingers at `values` (model joint names; missing joints 0), followers of
+    coupled joints set from their leaders; run FK."""
+    for chain in chains:
+        q = np.array([values.get(j, 0.0) for j in chain.joints])
+        query.set_qpos(chain.qpos, chain.expand(q[chain.free]), forward=False)
+    query.forward()
+
+
 class SceneQuery:
     """Kinematic queries on one scene, with its own `MjData` (one per thread or process)."""
 
@@ -365,6 +374,12 @@ class SceneQuery:
     def forward(self) -> None:
         """Recompute forward kinematics after `set_qpos(..., forward=False)` calls."""
         mujoco.mj_kinematics(self.model, self.data)
+
+    def set_joints(self, values: Mapping[str, float]) -> None:
+        """Set joints by model name (as given: no coupling) and run FK."""
+        names = list(values)
+        index = np.array([self.model.jnt_qposadr[self.model.joint(n).id] for n in names], dtype=int)
+        self.set_qpos(index, np.array([values[n] for n in names], dtype=float))
 
     def set_qpos(self, index: np.ndarray, values: np.ndarray, forward: bool = True) -> None:
         """Set chosen qpos entries (e.g. a finger chain's) and optionally run FK."""
