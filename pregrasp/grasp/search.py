@@ -172,7 +172,9 @@ class GraspSearch:
         ext = np.asarray(obj.extents, dtype=float)
         rot = yaw_rotation(object_pose.yaw)
         centre = np.array([object_pose.x, object_pose.y, self.scene.table.top_z + ext[2] / 2])
-        shoulder = self.query.shoulder_position(side)
+        # natural finger directions point away from the acting shoulders (their midpoint for two
+        # hands: straight ahead of the body, so that the hands do not reach across each other)
+        shoulder = np.mean([self.query.shoulder_position(s) for s in template.hands], axis=0)
         reach_dir = centre - shoulder
         reach_dir[2] = 0.0
         reach_dir /= max(np.linalg.norm(reach_dir), 1e-9)
@@ -326,12 +328,14 @@ class GraspSearch:
         return GraspResult(False, template.name, (), (), 0.0, tried, f"no stable grasp among {tried} candidates", time.perf_counter() - started)
 
     def _mirror_palm(self, palm: Pose, object_pose: TablePose) -> Pose:
-        """The palm pose mirrored through the vertical plane x–z through the object's centre (world)."""
-        mirror = np.diag([1.0, -1.0, 1.0])
+        """The other hand's palm pose, mirrored through the vertical x–z plane through the object's
+        centre. The other hand is the mirror model (reflected through its palm's x = 0 plane, D), so
+        its palm rotation is M R D with M the world mirror: its points M(p + R g) = p' + R' D g."""
+        world_mirror = np.diag([1.0, -1.0, 1.0])
+        palm_mirror = np.diag([-1.0, 1.0, 1.0])
         pos = palm.pos.copy()
         pos[1] = 2 * object_pose.y - pos[1]
-        rot = mirror @ palm.rot @ mirror
-        return Pose(pos, rot)
+        return Pose(pos, world_mirror @ palm.rot @ palm_mirror)
 
 
 def search_grasps(
