@@ -49,9 +49,13 @@ STRATEGIES = ("pregrasp", "direct")
 
 @dataclass(frozen=True)
 class PlannerConfig:
-    time_budget_s: float = 20.0  # the whole plan
-    grasp_time_s: float = 3.0  # one grasp type's search (the paper's direct planner used 20 s)
-    motion_time_s: float = 1.0  # one RRT-Connect query
+    # Budgets are counts, so that the same inputs and seed give the same plan on any machine;
+    # the wall-clock limits are safety nets only (a plan cut by them is not repeatable).
+    grasp_candidates: int = 600  # one grasp type's search (the paper's direct planner capped each at 20 s)
+    direct_grasp_types: int = 12  # the direct baseline tries this many grasp types at most
+    motion_checks: int = 40_000  # collision checks of one RRT-Connect query
+    time_budget_s: float = 120.0  # safety net for the whole plan
+    motion_time_s: float = 10.0  # safety net for one RRT-Connect query
     other_targets: int = 2  # §4.6: the same manipulation toward other poses in F
     restarts: int = 1  # §4.2: partial manipulations by Q_m, then phase 2 again
     dt: float = 0.01  # s, trajectory sampling
@@ -77,7 +81,7 @@ class Planner:
         self.query = SceneQuery(scene)
         self.adapter = PreshapeAdapter(scene, adaptation_config(db))
         self.slider = SlidePlanner(self.query, SlideConfig())
-        self.grasps = GraspSearch(self.query, GraspSearchConfig(time_limit_s=config.grasp_time_s))
+        self.grasps = GraspSearch(self.query, GraspSearchConfig(max_candidates=config.grasp_candidates))
         self.anchors = scene_anchors(scene)
         self.home = scene.home_configuration()
         self._names = list(scene.joint_names)
@@ -190,7 +194,7 @@ class Planner:
 
     def _direct(self, pose: TablePose, rng: np.random.Generator, seed: int, started: float) -> Plan:
         types = list(self.db.grasp_types.values())
-        order = rng.permutation(len(types))
+        order = rng.permutation(len(types))[: self.config.direct_grasp_types]
         reasons = []
         for i in order:
             if self._budget_left(started) <= 0:
@@ -304,7 +308,8 @@ class _TrajectoryBuilder:
         self._sync_query(object_pose)
         start = self._vector(names)
         end = self._vector(names, goal)
-        result = plan_motion(self.query, names, start, end, allow_object=allow, seed=self.seed, time_limit=self.p.config.motion_time_s, dt=self.dt)
+        result = plan_motion(self.query, names, start, end, allow_object=allow, seed=self.seed, time_limit=self.p.config.motion_time_s,
+                             max_checks=self.p.config.motion_checks, dt=self.dt)
         if not result.success:
             raise PlanningFailure(f"no collision-free arm motion for '{name}': {result.reason}")
         self._append(name, kind, result.trajectory)

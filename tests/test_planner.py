@@ -18,7 +18,7 @@ CD_MID_TABLE = TablePose(0.75, -0.35, 0.4)
 
 @pytest.fixture(scope="module")
 def cd_planner():
-    return Planner(scene_for(load_library_object("cd")), load_database(), PlannerConfig(grasp_time_s=3.0, time_budget_s=20.0))
+    return Planner(scene_for(load_library_object("cd")), load_database(), PlannerConfig())
 
 
 @pytest.fixture(scope="module")

@@ -68,8 +68,8 @@ class GraspSearchConfig:
     grid: int = 3
     refinements: int = 1
     reach_radius: float = 1.10
-    max_candidates: int = 600
-    time_limit_s: float = 2.0
+    max_candidates: int = 600  # per grasp type and refinement pass: the budget (a count, so that plans do not depend on machine speed)
+    time_limit_s: float = 60.0  # a safety net only: a search cut by wall-clock time is not repeatable
 
 
 @dataclass(frozen=True)
@@ -314,7 +314,7 @@ class GraspSearch:
             lead = template.hands[0]
             for i, palm in enumerate(per_hand[lead]):
                 if tried >= self.config.max_candidates or time.perf_counter() - started > self.config.time_limit_s:
-                    return GraspResult(False, template.name, (), (), 0.0, tried, "time or candidate budget exhausted", time.perf_counter() - started)
+                    return GraspResult(False, template.name, (), (), 0.0, tried, f"no stable grasp among {tried} candidates (budget)", time.perf_counter() - started)
                 tried += 1
                 self.query.set_configuration(home)
                 palms = {lead: palm}
