@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
+
 import pytest
 
 from pregrasp.cli import main
@@ -123,3 +125,30 @@ def test_plan_command_bad_input(capsys):
     with pytest.raises(SystemExit) as exit_info:
         main(["plan", "cd", "--pose", "0.75", "-0.35", "0", "--strategy", "teleport"])
     assert exit_info.value.code == 2
+
+
+def test_free_space_motions_are_collision_free_at_twice_the_resolution(cd_planner, cd_plan):
+    """The RRT-Connect phases re-checked with half the planner's step (2.5 mm of motion of any
+    robot point between checks) along the whole timed trajectory."""
+    from pregrasp.motion.resolution import DEFAULT_MAX_STEP
+    from pregrasp.motion.validity import SubspaceChecker
+    from pregrasp.world.kinematics import SceneQuery
+
+    query = SceneQuery(cd_planner.scene)
+    state = dict(cd_plan.initial_configuration)
+    object_pose = cd_plan.start_pose
+    checked = 0
+    for phase in cd_plan.phases:
+        traj = phase.trajectory
+        if phase.kind in ("approach", "move") and phase.name in ("approach preshape", "to grasp"):
+            query.set_configuration(np.array([state[n] for n in cd_planner.scene.joint_names]), object_pose)
+            checker = SubspaceChecker(query, traj.joint_names, max_step=DEFAULT_MAX_STEP / 2)
+            try:
+                assert checker.path_valid(np.asarray(traj.positions)), phase.name
+            finally:
+                checker.restore()
+            checked += 1
+        state.update(zip(traj.joint_names, map(float, traj.end)))
+        if phase.kind == "slide":
+            object_pose = cd_plan.final_pose
+    assert checked == 2
