@@ -52,6 +52,7 @@ class PlannerConfig:
     # Budgets are counts, so that the same inputs and seed give the same plan on any machine;
     # the wall-clock limits are safety nets only (a plan cut by them is not repeatable).
     grasp_candidates: int = 600  # one grasp type's search (the paper's direct planner capped each at 20 s)
+    plan_grasp_candidates: int = 3000  # all grasp searches of one plan together
     direct_grasp_types: int = 12  # the direct baseline tries this many grasp types at most
     motion_checks: int = 40_000  # collision checks of one RRT-Connect query
     time_budget_s: float = 120.0  # safety net for the whole plan
@@ -93,6 +94,7 @@ class Planner:
         started = time.perf_counter()
         self.timers = {"pregrasp": 0.0, "grasp": 0.0, "trajectory": 0.0}
         self.stats: dict[str, int] = {}
+        self.grasp_candidates_used = 0
         self.grasps.rejections.clear()
         rng = np.random.default_rng(seed)
         try:
@@ -156,6 +158,9 @@ class Planner:
                 tried_preshapes.add(adapted.name)
                 if len(tried_preshapes) > self.config.adaptation_preshapes or self._budget_left(started) <= 0:
                     break
+                if self.grasp_candidates_used >= self.config.plan_grasp_candidates:
+                    failures.append(f"budget used up after {self.grasp_candidates_used} grasp candidates")
+                    break
                 preshape = category.preshape(adapted.name)
                 for manipulation in self.db.final_manipulations(category, preshape):
                     region_name = manipulation.final_region
@@ -197,7 +202,8 @@ class Planner:
         order = rng.permutation(len(types))[: self.config.direct_grasp_types]
         reasons = []
         for i in order:
-            if self._budget_left(started) <= 0:
+            if self._budget_left(started) <= 0 or self.grasp_candidates_used >= self.config.plan_grasp_candidates:
+                reasons.append(f"budget used up after {self.grasp_candidates_used} grasp candidates")
                 break
             grasp = self._grasp([types[i]], pose, started)
             if grasp.success:
@@ -221,14 +227,20 @@ class Planner:
         for grasp_type in grasp_types:
             if not set(grasp_type.hand_names) <= set(self.robot.sides):
                 continue
+            left = self.config.plan_grasp_candidates - self.grasp_candidates_used
+            if left <= 0:
+                break
             self.query.set_configuration(self.home, pose)
-            result = self.grasps.search(template_from_grasp_type(grasp_type), pose)
+            result = self.grasps.search(template_from_grasp_type(grasp_type), pose, limit=left)
+            self.grasp_candidates_used += result.candidates
             last = result
             if result.success:
                 break
         self.timers["grasp"] += time.perf_counter() - t0
         if last is None:
-            return GraspResult(False, "", (), (), 0.0, 0, "no grasp type of the robot's hands", 0.0)
+            why = ("the plan's grasp search budget is used up" if self.grasp_candidates_used >= self.config.plan_grasp_candidates
+                   else "no grasp type of the robot's hands")
+            return GraspResult(False, "", (), (), 0.0, 0, why, 0.0)
         if not last.success:
             why = ", ".join(f"{k} {v}" for k, v in sorted(self.grasps.rejections.items(), key=lambda kv: -kv[1])[:3])
             last = replace(last, reason=f"no stable grasp ({why})" if why else last.reason)

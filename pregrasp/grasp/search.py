@@ -303,8 +303,10 @@ class GraspSearch:
             return None
         return eps, contacts, hands
 
-    def search(self, template: GraspTemplate, object_pose: TablePose, started: float | None = None) -> GraspResult:
-        """The first stable grasp of `template` for the object at `object_pose` (module docstring)."""
+    def search(self, template: GraspTemplate, object_pose: TablePose, started: float | None = None, limit: int | None = None) -> GraspResult:
+        """The first stable grasp of `template` for the object at `object_pose` (module docstring),
+        trying at most `limit` candidates (default: the configuration's `max_candidates`)."""
+        limit = self.config.max_candidates if limit is None else min(limit, self.config.max_candidates)
         started = time.perf_counter() if started is None else started
         self.query.set_object(object_pose)
         home = self.scene.home_configuration()
@@ -313,7 +315,7 @@ class GraspSearch:
             per_hand = {side: self.candidates(side, template, object_pose, density) for side in template.hands}
             lead = template.hands[0]
             for i, palm in enumerate(per_hand[lead]):
-                if tried >= self.config.max_candidates or time.perf_counter() - started > self.config.time_limit_s:
+                if tried >= limit or time.perf_counter() - started > self.config.time_limit_s:
                     return GraspResult(False, template.name, (), (), 0.0, tried, f"no stable grasp among {tried} candidates (budget)", time.perf_counter() - started)
                 tried += 1
                 self.query.set_configuration(home)
