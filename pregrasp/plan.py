@@ -77,6 +77,7 @@ class Plan:
     phases: tuple[PlanPhase, ...]
     timings_s: Mapping[str, float]
     stats: Mapping[str, Any] = field(default_factory=dict)
+    object_source: Mapping[str, str] | None = None  # {"mesh": path, "units": u} for a user mesh; None: the library
 
     # -- views
     def summary(self) -> dict[str, Any]:
@@ -112,6 +113,7 @@ class Plan:
             "initial_configuration": dict(self.initial_configuration),
             "phases": [p.to_dict() for p in self.phases],
             "stats": dict(self.stats),
+            "object_source": dict(self.object_source) if self.object_source else None,
         }
 
     @staticmethod
@@ -135,6 +137,7 @@ class Plan:
                 final_region=data.get("final_region"), hands=tuple(data.get("hands", ())),
                 initial_configuration={str(k): float(v) for k, v in data["initial_configuration"].items()},
                 phases=phases, timings_s={str(k): float(v) for k, v in data["timings_s"].items()}, stats=dict(data.get("stats", {})),
+                object_source=data.get("object_source"),
             )
         except KeyError as error:
             raise PlanFileError(f"{source}: field {error.args[0]!r} is missing") from None

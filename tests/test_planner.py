@@ -152,3 +152,18 @@ def test_free_space_motions_are_collision_free_at_twice_the_resolution(cd_planne
         if phase.kind == "slide":
             object_pose = cd_plan.final_pose
     assert checked == 2
+
+
+def test_user_mesh_plan_renders_from_its_file(tmp_path, capsys):
+    import trimesh
+
+    mesh = tmp_path / "box_mm.stl"
+    trimesh.creation.box((70.0, 50.0, 120.0)).export(mesh)
+    plan_path = tmp_path / "plan.json"
+    assert main(["plan", "--mesh", str(mesh), "--mass", "0.3", "--units", "mm", "--pose", "0.8", "-0.5", "0.3", "--out", str(plan_path)]) == 0
+    plan = Plan.load(plan_path)
+    assert plan.success and plan.object_source == {"mesh": str(mesh.resolve()), "units": "mm"}
+    out = tmp_path / "keys.png"
+    assert main(["render", str(plan_path), "--out", str(out), "--fps", "1"]) == 0
+    assert out.stat().st_size > 10_000
+    capsys.readouterr()

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
+from pathlib import Path
 
 from pregrasp.commands import CommandResult
 from pregrasp.commands.common import add_pose_argument, add_robot_argument, scene_from_args
@@ -56,6 +58,8 @@ def plan_text(plan: Plan) -> str:
 def run(args: argparse.Namespace) -> CommandResult:
     out = check_output_path(args.out, (".json",), args.force) if args.out else None
     plan, _ = make_plan(args)
+    if args.mesh:
+        plan = dataclasses.replace(plan, object_source={"mesh": str(Path(args.mesh).resolve()), "units": args.units})
     if out is not None:
         plan.save(out, force=args.force)
     payload = {**plan.summary(), "out": str(out) if out else None}

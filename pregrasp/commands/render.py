@@ -12,7 +12,7 @@ from pregrasp.plan import Plan, PlanFileError
 from pregrasp.sim.render import check_output_path, view_of
 from pregrasp.sim.replay import frames
 from pregrasp.sim.video import VIDEO_SUFFIXES, write_frames
-from pregrasp.world.objects import load_library_object
+from pregrasp.world.objects import load_library_object, load_mesh_object
 from pregrasp.world.scene import scene_for
 
 
@@ -27,9 +27,15 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 
 
 def scene_of(plan: Plan, robot):
+    """The scene a plan was made in: its robot (checked by name) and its object (from the library,
+    or from the mesh file the plan names), checked against the plan's mass and size."""
     if plan.robot != robot.description.name:
         raise PlanFileError(f"the plan is for robot '{plan.robot}', not '{robot.description.name}'; pass its --robot description")
-    obj = load_library_object(plan.object)
+    source = plan.object_source or {}
+    if "mesh" in source:
+        obj = load_mesh_object(source["mesh"], plan.object_mass, units=source.get("units", "m"), name=plan.object)
+    else:
+        obj = load_library_object(plan.object)
     if abs(obj.mass - plan.object_mass) > 1e-9 or not np.allclose(obj.extents, plan.object_extents, atol=1e-6):
         raise PlanFileError(f"the plan's object '{plan.object}' differs from the library's (mass or size)")
     return scene_for(obj, robot)
