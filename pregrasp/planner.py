@@ -166,6 +166,9 @@ class Planner:
                     region_name = manipulation.final_region
                     bounds = region_bounds(self.db, region_name, self.scene, current)
                     types = self.db.final_grasp_types(preshape, region_name)
+                    if not any(self._fits(g, current) for g in types):
+                        failures.append(f"{adapted.name}/{manipulation.name}: no grasp type of G_f fits the object")
+                        continue  # sliding there cannot end in a grasp
                     for attempt in range(self.config.other_targets + 1):
                         slide = self._timed("pregrasp", self._slide, adapted, current, bounds, rng)
                         if not slide.success:
@@ -221,9 +224,25 @@ class Planner:
         return self.slider.plan(sides, {h.side: np.asarray(h.arm_q) for h in adapted.hands}, {h.side: dict(h.hand_q) for h in adapted.hands},
                                 pose, bounds, rng)
 
+    def _fits(self, grasp_type, pose: TablePose) -> bool:
+        """Whether the object's extent across the grasp lies in the grasp type's aperture (±20 %).
+
+        The extent the hand spans: through the object's thickness when the hand comes from its
+        near or far side or from below (the edge grasps: thumb under, fingers on top), across its
+        footprint (the narrower horizontal extent) when it comes from above or a lateral side."""
+        extents = np.asarray(self.scene.object.extents, dtype=float)
+        low, high = grasp_type.aperture
+        lead = grasp_type.hand_names[0]
+        approach = grasp_type.approach.get(lead, "top")
+        span = float(extents[2]) if approach in ("near", "far", "bottom") else float(min(extents[0], extents[1]))
+        return 0.8 * low <= span <= 1.2 * high
+
     def _grasp(self, grasp_types: Sequence, pose: TablePose, started: float) -> GraspResult:
         t0 = time.perf_counter()
         last = None
+        fitting = [g for g in grasp_types if self._fits(g, pose)]
+        self.stats["grasp_types_pruned"] = self.stats.get("grasp_types_pruned", 0) + len(grasp_types) - len(fitting)
+        grasp_types = fitting
         for grasp_type in grasp_types:
             if not set(grasp_type.hand_names) <= set(self.robot.sides):
                 continue
@@ -239,7 +258,7 @@ class Planner:
         self.timers["grasp"] += time.perf_counter() - t0
         if last is None:
             why = ("the plan's grasp search budget is used up" if self.grasp_candidates_used >= self.config.plan_grasp_candidates
-                   else "no grasp type of the robot's hands")
+                   else "no grasp type whose aperture fits the object, for the robot's hands")
             return GraspResult(False, "", (), (), 0.0, 0, why, 0.0)
         if not last.success:
             why = ", ".join(f"{k} {v}" for k, v in sorted(self.grasps.rejections.items(), key=lambda kv: -kv[1])[:3])
