@@ -41,7 +41,7 @@ from pregrasp.motion.plan import plan_motion
 from pregrasp.motion.timing import acceleration_limits, time_parametrize, velocity_limits
 from pregrasp.motion.trajectory import JointTrajectory
 from pregrasp.plan import Plan, PlanPhase
-from pregrasp.world.kinematics import Pose, SceneQuery, arm_ik
+from pregrasp.world.kinematics import Pose, SceneQuery, arm_ik, finger_chains
 from pregrasp.world.scene import Scene, TablePose
 
 STRATEGIES = ("pregrasp", "direct")
@@ -58,7 +58,8 @@ class PlannerConfig:
     lift_height: float = 0.15  # m
     retreat: float = 0.06  # m, palm back from the object after the slide
     slide_speed: float = 0.05  # m/s of the object during the slide
-    squeeze: float = 0.08  # rad: finger flexion commanded past contact so the servos press
+    squeeze: float = 0.2  # rad: grasp fingers commanded past contact along their closing direction so the servos grip
+    press: float = 0.2  # rad: slide fingers commanded past contact into the object so that they press while dragging
     adaptation_preshapes: int = 4  # adapted preshapes tried, best first
 
 
@@ -275,6 +276,7 @@ class _TrajectoryBuilder:
         self.dt = planner.config.dt
         self.state = {n: float(v) for n, v in zip(planner._names, planner.home)}
         self.phases: list[PlanPhase] = []
+        self.settle_s = _servo_settle_time(planner.scene, planner.robot)
 
     # -- helpers
     def _joints(self, sides: Sequence[str]) -> list[str]:
@@ -320,6 +322,39 @@ class _TrajectoryBuilder:
             samples += [a + (b - a) * k / n for k in range(1, n + 1)]
         self._append(name, kind, JointTrajectory.from_samples(tuple(names), np.array(samples), self.dt), object_moves)
 
+    def _dwell(self, name: str, kind: str, names: Sequence[str], duration: float | None = None) -> None:
+        """Hold the last command for `duration` (default: the servos' settling time) so that the
+        arm arrives where the plan says before the next phase starts (physics: position servos
+        lag behind a moving command)."""
+        q = self._vector(names)
+        n = max(1, int(np.ceil((self.settle_s if duration is None else duration) / self.dt)))
+        self._append(name, kind, JointTrajectory.from_samples(tuple(names), np.repeat(q[None], n + 1, axis=0), self.dt))
+
+    def _pressed(self, adapted: AdaptedPreshape, object_pose: TablePose, amount: float) -> dict[str, float]:
+        """The adapted fingers commanded `amount` rad (largest joint of each finger) past contact
+        into the object. The adaptation moved each finger from the template toward the surface:
+        along hand_q − template_hand_q when the template's pad lay outside the object, back out
+        of it (the reverse) when the template's pad lay inside; pressing continues into it."""
+        out: dict[str, float] = {}
+        for h in adapted.hands:
+            q = dict(h.hand_q)
+            out.update(q)
+            self.query.set_configuration(np.array([self.state[n] for n in self.p._names]), object_pose)
+            self.query.set_arm(h.side, np.asarray(h.arm_q))
+            self.query.set_joints(dict(h.template_hand_q))
+            touching = {c.finger for c in h.contacts if c.in_contact}
+            for chain in finger_chains(self.p.scene, h.side):
+                if chain.name not in touching:
+                    continue
+                joints = [j for j in chain.joints if j in q and j in h.template_hand_q]
+                delta = np.array([q[j] - h.template_hand_q[j] for j in joints])
+                if np.max(np.abs(delta), initial=0.0) < 1e-6:
+                    continue
+                inside = self.query.geom_distance(chain.distal_geom)[0] < 0.0
+                direction = (-delta if inside else delta) / np.max(np.abs(delta))
+                out.update({j: q[j] + amount * d for j, d in zip(joints, direction)})
+        return out
+
     def _ik_joint_values(self, side: str, q: Sequence[float]) -> dict[str, float]:
         return dict(zip(self.robot.ik_joints(side), map(float, q)))
 
@@ -335,16 +370,19 @@ class _TrajectoryBuilder:
             self._straight("shape preshape", "preshape", names, template)
             start_q = {k: v for h in adapted.hands for k, v in self._ik_joint_values(h.side, h.start_arm_q).items()}
             self._planned("approach preshape", "approach", names, start_q, object_pose)
+            self._dwell("arrive at preshape", "approach", names)
             contact_q = {k: v for h in adapted.hands for k, v in self._ik_joint_values(h.side, h.arm_q).items()}
             self._straight("reach object", "approach", names, contact_q)
-            pressed = {k: v for h in adapted.hands for k, v in h.hand_q.items()}
-            self._straight("press fingers", "squeeze", names, _squeezed(self.robot, pressed, cfg.squeeze * 0.5))
+            self._dwell("arrive at object", "approach", names)
+            self._straight("press fingers", "squeeze", names, self._pressed(adapted, object_pose, cfg.press))
+            self._dwell("hold press", "squeeze", names)
             waypoints = np.array([
                 np.concatenate([np.concatenate([slide.arm_paths[s][k], self._vector(self.robot.finger_joints(s))]) for s in sides])
                 for k in range(len(slide.object_poses))
             ])
             step = float(np.hypot(slide.object_poses[1].x - slide.object_poses[0].x, slide.object_poses[1].y - slide.object_poses[0].y)) if len(slide.object_poses) > 1 else 0.0
             self._through("slide", "slide", names, waypoints, max(step / cfg.slide_speed, self.dt), object_moves=True)
+            self._dwell("arrive at slide end", "slide", names)
             object_pose = slide.target
             self._straight("release", "release", names, template)
             self._retreat(sides, names, object_pose)
@@ -353,10 +391,14 @@ class _TrajectoryBuilder:
         opened = {k: v for h in grasp.hands for k, v in h.open_hand_q.items()}
         approach_q = {k: v for h in grasp.hands for k, v in self._ik_joint_values(h.side, h.approach_arm_q).items()}
         self._planned("to grasp", "move", names, {**opened, **approach_q}, object_pose)
+        self._dwell("arrive at grasp approach", "move", names)
         grasp_q = {k: v for h in grasp.hands for k, v in self._ik_joint_values(h.side, h.arm_q).items()}
         self._straight("grasp approach", "grasp", names, grasp_q)
+        self._dwell("arrive at grasp", "grasp", names)
         closed = {k: v for h in grasp.hands for k, v in h.hand_q.items()}
-        self._straight("close hand", "close", names, _squeezed(self.robot, closed, cfg.squeeze))
+        opened_all = {k: v for h in grasp.hands for k, v in h.open_hand_q.items()}
+        self._straight("close hand", "close", names, _squeezed(self.robot, closed, cfg.squeeze, opened_all))
+        self._dwell("hold grip", "close", names)
         self._lift(grasp, names, object_pose)
         return self.phases
 
@@ -397,18 +439,32 @@ class _TrajectoryBuilder:
         self._through("lift", "lift", names, np.array(waypoints), 0.01 / 0.05, object_moves=True)
 
 
-def _squeezed(robot, values: Mapping[str, float], amount: float) -> dict[str, float]:
-    """Finger flexion commanded `amount` rad past the planned contact so the position servos press
-    (physics: a servo at its set point exerts no force). Joint limits are applied by the servos."""
+def _squeezed(robot, values: Mapping[str, float], amount: float, opened: Mapping[str, float]) -> dict[str, float]:
+    """Finger joints commanded `amount` rad (the largest joint of each finger, thumb included)
+    past the planned contact along the finger's closing direction `opened` → `values`, so that
+    the position servos press (physics: a servo at its set point exerts no force; the fingers'
+    J0–J1 tendon slack swallows the first ~0.1 rad). Fingers that did not close keep their
+    values; joint limits are applied by the servos."""
     out = dict(values)
-    for joint, value in values.items():
-        for side in robot.sides:
-            try:
-                local = robot.hand_local_name(side, joint)
-            except KeyError:
-                continue
-            if local[-2:] in ("J2", "J1") and not local.startswith("TH"):
-                out[joint] = value + amount
-            elif local in ("THJ3",):
-                out[joint] = value + amount
+    groups = [robot.finger_joints(side, finger) for side in robot.sides for finger in robot.finger_names()]
+    for joints in groups:
+        joints = [j for j in joints if j in values and j in opened]
+        delta = np.array([values[j] - opened[j] for j in joints])
+        if not joints or np.max(np.abs(delta)) < 1e-6:
+            continue
+        direction = delta / np.max(np.abs(delta))
+        out.update({j: values[j] + amount * d for j, d in zip(joints, direction)})
     return out
+
+
+def _servo_settle_time(scene: Scene, robot, factor: float = 5.0) -> float:
+    """Time (s) for the arms' position servos to close ~99 % of a step in their command: five
+    times the slowest arm joint's time constant damping / kp (a robot property, from the model)."""
+    m = scene.model
+    taus = []
+    arm = {j for s in robot.sides for j in robot.arm_joints(s)}
+    for a in range(m.nu):
+        joint = m.joint(int(m.actuator_trnid[a, 0]))
+        if joint.name in arm and m.actuator_gainprm[a, 0] > 0:
+            taus.append(float(m.dof_damping[m.jnt_dofadr[joint.id]]) / float(m.actuator_gainprm[a, 0]))
+    return factor * max(taus, default=0.1)
