@@ -59,6 +59,7 @@ class PlannerConfig:
     retreat: float = 0.06  # m, palm back from the object after the slide
     slide_speed: float = 0.05  # m/s of the object during the slide
     squeeze: float = 0.2  # rad: grasp fingers commanded past contact along their closing direction so the servos grip
+    arm_speed: float = 0.5  # free and approach motions at this fraction of the joint velocity limits (the servos lag v × damping / kp and saturate)
     press: float = 0.2  # rad: slide fingers commanded past contact into the object so that they press while dragging
     adaptation_preshapes: int = 4  # adapted preshapes tried, best first
 
@@ -297,8 +298,9 @@ class _TrajectoryBuilder:
         """A straight joint-space move, time-parametrised within the limits."""
         start = self._vector(names)
         end = self._vector(names, goal)
-        traj = time_parametrize(np.stack([start, end]), tuple(names), velocity_limits(self.robot, names),
-                                acceleration_limits(self.robot, names), self.dt)
+        speed = self.p.config.arm_speed
+        traj = time_parametrize(np.stack([start, end]), tuple(names), speed * velocity_limits(self.robot, names),
+                                speed**2 * acceleration_limits(self.robot, names), self.dt)
         self._append(name, kind, traj, object_moves)
 
     def _planned(self, name: str, kind: str, names: Sequence[str], goal: Mapping[str, float], object_pose: TablePose, allow=()) -> None:
@@ -309,7 +311,15 @@ class _TrajectoryBuilder:
         result = plan_motion(self.query, names, start, end, allow_object=allow, seed=self.seed, time_limit=self.p.config.motion_time_s, dt=self.dt)
         if not result.success:
             raise PlanningFailure(f"no collision-free arm motion for '{name}': {result.reason}")
-        self._append(name, kind, result.trajectory)
+        self._append(name, kind, self._slowed(result.trajectory, self.p.config.arm_speed))
+
+    def _slowed(self, trajectory: JointTrajectory, speed: float) -> JointTrajectory:
+        """The same path, every velocity scaled by `speed` (accelerations by its square)."""
+        if speed >= 1.0 or trajectory.n_samples < 2:
+            return trajectory
+        n = max(1, int(np.ceil(trajectory.duration / speed / self.dt)))
+        times = trajectory.start_time + np.minimum(np.arange(n + 1) * self.dt * speed, trajectory.duration)
+        return JointTrajectory.from_samples(trajectory.joint_names, trajectory.at(times), self.dt)
 
     def _through(self, name: str, kind: str, names: Sequence[str], waypoints: np.ndarray, step_time: float, object_moves: bool) -> None:
         """Constant-rate motion through dense waypoints (a slide or a lift): each step takes at
