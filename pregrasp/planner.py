@@ -340,15 +340,14 @@ class _TrajectoryBuilder:
         n = max(1, int(np.ceil((self.settle_s if duration is None else duration) / self.dt)))
         self._append(name, kind, JointTrajectory.from_samples(tuple(names), np.repeat(q[None], n + 1, axis=0), self.dt))
 
-    def _pressed(self, adapted: AdaptedPreshape, object_pose: TablePose, amount: float) -> dict[str, float]:
-        """The adapted fingers commanded `amount` rad (largest joint of each finger) past contact
-        into the object. The adaptation moved each finger from the template toward the surface:
-        along hand_q − template_hand_q when the template's pad lay outside the object, back out
-        of it (the reverse) when the template's pad lay inside; pressing continues into it."""
+    def _press_directions(self, adapted: AdaptedPreshape, object_pose: TablePose) -> dict[str, float]:
+        """Per joint of each touching finger, the direction (largest joint ±1) that moves its pad
+        into the object at the contact pose. The adaptation moved each finger from the template
+        toward the surface: along hand_q − template_hand_q when the template's pad lay outside
+        the object, back out of it (the reverse) when the template's pad lay inside."""
         out: dict[str, float] = {}
         for h in adapted.hands:
             q = dict(h.hand_q)
-            out.update(q)
             self.query.set_configuration(np.array([self.state[n] for n in self.p._names]), object_pose)
             self.query.set_arm(h.side, np.asarray(h.arm_q))
             self.query.set_joints(dict(h.template_hand_q))
@@ -362,8 +361,15 @@ class _TrajectoryBuilder:
                     continue
                 inside = self.query.geom_distance(chain.distal_geom)[0] < 0.0
                 direction = (-delta if inside else delta) / np.max(np.abs(delta))
-                out.update({j: q[j] + amount * d for j, d in zip(joints, direction)})
+                out.update(zip(joints, map(float, direction)))
         return out
+
+    def _pressed(self, adapted: AdaptedPreshape, directions: Mapping[str, float], amount: float) -> dict[str, float]:
+        """The adapted fingers commanded `amount` rad (largest joint of each finger) past contact
+        into the object (negative: away from it), within the joint limits."""
+        m = self.p.scene.model
+        q = {k: v for h in adapted.hands for k, v in h.hand_q.items()}
+        return {k: float(np.clip(v + amount * directions.get(k, 0.0), *m.joint(k).range)) for k, v in q.items()}
 
     def _ik_joint_values(self, side: str, q: Sequence[float]) -> dict[str, float]:
         return dict(zip(self.robot.ik_joints(side), map(float, q)))
@@ -384,7 +390,8 @@ class _TrajectoryBuilder:
             contact_q = {k: v for h in adapted.hands for k, v in self._ik_joint_values(h.side, h.arm_q).items()}
             self._straight("reach object", "approach", names, contact_q)
             self._dwell("arrive at object", "approach", names)
-            self._straight("press fingers", "squeeze", names, self._pressed(adapted, object_pose, cfg.press))
+            directions = self._press_directions(adapted, object_pose)
+            self._straight("press fingers", "squeeze", names, self._pressed(adapted, directions, cfg.press))
             self._dwell("hold press", "squeeze", names)
             waypoints = np.array([
                 np.concatenate([np.concatenate([slide.arm_paths[s][k], self._vector(self.robot.finger_joints(s))]) for s in sides])
@@ -394,7 +401,8 @@ class _TrajectoryBuilder:
             self._through("slide", "slide", names, waypoints, max(step / cfg.slide_speed, self.dt), object_moves=True)
             self._dwell("arrive at slide end", "slide", names)
             object_pose = slide.target
-            self._straight("release", "release", names, template)
+            # open away from the object (the template may lie inside it: returning there would press harder)
+            self._straight("release", "release", names, self._pressed(adapted, directions, -cfg.press))
             self._retreat(sides, names, object_pose)
         sides = [h.side for h in grasp.hands]
         names = self._joints(sides)
