@@ -23,10 +23,12 @@ phase is a joint trajectory of the acting arm(s) and hand(s) at a fixed dt.
 
 from __future__ import annotations
 
+import copy
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 
+import mink
 import numpy as np
 
 from pregrasp.adapt.database import adaptation_config, category_inputs, object_depth, region_bounds, scene_anchors
@@ -436,6 +438,22 @@ class _TrajectoryBuilder:
             goal.update(self._ik_joint_values(side, result.q))
         self._straight("retreat", "retreat", names, goal)
 
+    def _wrist_locked_ik(self, side: str, q: np.ndarray):
+        """The arm's IK solver with the wrist joints held at their values in `q` (physics: the
+        hand's wrist servos are soft, kp 5 N m/rad; a wrist that turns during a lift rolls the
+        object out of the grip, so the arm alone carries the palm)."""
+        base = arm_ik(self.robot, side)
+        solver = copy.copy(base)
+        model = copy.copy(base.model)
+        limits = base.limits.copy()
+        for i, name in enumerate(base.joint_names):
+            if name in self.robot.wrist_joints(side):
+                limits[i] = (q[i] - 1e-6, q[i] + 1e-6)
+                model.jnt_range[model.joint(name).id] = limits[i]
+        solver.limits = limits
+        solver.mink_limits = [mink.ConfigurationLimit(model)]
+        return solver
+
     def _lift(self, grasp: GraspResult, names: Sequence[str], object_pose: TablePose) -> None:
         """Raise the palm(s) straight up by `lift_height` in 1 cm steps (IK, seeded step to step)."""
         steps = max(1, int(round(self.p.config.lift_height / 0.01)))
@@ -444,11 +462,12 @@ class _TrajectoryBuilder:
         seeds = {h.side: self._vector(self.robot.ik_joints(h.side)) for h in grasp.hands}
         fingers = {s: self._vector(self.robot.finger_joints(s)) for s in palms}
         waypoints = [self._vector(names)]
+        solvers = {side: self._wrist_locked_ik(side, seeds[side]) for side in palms}
         for k in range(1, steps + 1):
             row = []
             for side, palm in palms.items():
                 target = Pose(palm.pos + np.array([0.0, 0.0, 0.01 * k]), palm.rot)
-                result = arm_ik(self.robot, side).solve(target, seed=seeds[side], max_iterations=30)
+                result = solvers[side].solve(target, seed=seeds[side], max_iterations=30)
                 if not result.success:
                     raise PlanningFailure(f"the {side} arm cannot lift the object {0.01 * k:.2f} m")
                 seeds[side] = result.q
