@@ -23,10 +23,12 @@ phase is a joint trajectory of the acting arm(s) and hand(s) at a fixed dt.
 
 from __future__ import annotations
 
+import copy
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 
+import mink
 import numpy as np
 
 from pregrasp.adapt.database import adaptation_config, category_inputs, object_depth, region_bounds, scene_anchors
@@ -41,7 +43,7 @@ from pregrasp.motion.plan import plan_motion
 from pregrasp.motion.timing import acceleration_limits, time_parametrize, velocity_limits
 from pregrasp.motion.trajectory import JointTrajectory
 from pregrasp.plan import Plan, PlanPhase
-from pregrasp.world.kinematics import Pose, SceneQuery, arm_ik
+from pregrasp.world.kinematics import Pose, SceneQuery, arm_ik, finger_chains
 from pregrasp.world.scene import Scene, TablePose
 
 STRATEGIES = ("pregrasp", "direct")
@@ -63,7 +65,9 @@ class PlannerConfig:
     lift_height: float = 0.15  # m
     retreat: float = 0.06  # m, palm back from the object after the slide
     slide_speed: float = 0.05  # m/s of the object during the slide
-    squeeze: float = 0.08  # rad: finger flexion commanded past contact so the servos press
+    squeeze: float = 0.2  # rad: grasp fingers commanded past contact along their closing direction so the servos grip
+    arm_speed: float = 0.5  # free and approach motions at this fraction of the joint velocity limits (the servos lag v × damping / kp and saturate)
+    press: float = 0.2  # rad: slide fingers commanded past contact into the object so that they press while dragging
     adaptation_preshapes: int = 4  # adapted preshapes tried, best first
 
 
@@ -310,6 +314,7 @@ class _TrajectoryBuilder:
         self.dt = planner.config.dt
         self.state = {n: float(v) for n, v in zip(planner._names, planner.home)}
         self.phases: list[PlanPhase] = []
+        self.settle_s = _servo_settle_time(planner.scene, planner.robot)
 
     # -- helpers
     def _joints(self, sides: Sequence[str]) -> list[str]:
@@ -330,8 +335,9 @@ class _TrajectoryBuilder:
         """A straight joint-space move, time-parametrised within the limits."""
         start = self._vector(names)
         end = self._vector(names, goal)
-        traj = time_parametrize(np.stack([start, end]), tuple(names), velocity_limits(self.robot, names),
-                                acceleration_limits(self.robot, names), self.dt)
+        speed = self.p.config.arm_speed
+        traj = time_parametrize(np.stack([start, end]), tuple(names), speed * velocity_limits(self.robot, names),
+                                speed**2 * acceleration_limits(self.robot, names), self.dt)
         self._append(name, kind, traj, object_moves)
 
     def _planned(self, name: str, kind: str, names: Sequence[str], goal: Mapping[str, float], object_pose: TablePose, allow=()) -> None:
@@ -343,7 +349,15 @@ class _TrajectoryBuilder:
                              max_checks=self.p.config.motion_checks, dt=self.dt)
         if not result.success:
             raise PlanningFailure(f"no collision-free arm motion for '{name}': {result.reason}")
-        self._append(name, kind, result.trajectory)
+        self._append(name, kind, self._slowed(result.trajectory, self.p.config.arm_speed))
+
+    def _slowed(self, trajectory: JointTrajectory, speed: float) -> JointTrajectory:
+        """The same path, every velocity scaled by `speed` (accelerations by its square)."""
+        if speed >= 1.0 or trajectory.n_samples < 2:
+            return trajectory
+        n = max(1, int(np.ceil(trajectory.duration / speed / self.dt)))
+        times = trajectory.start_time + np.minimum(np.arange(n + 1) * self.dt * speed, trajectory.duration)
+        return JointTrajectory.from_samples(trajectory.joint_names, trajectory.at(times), self.dt)
 
     def _through(self, name: str, kind: str, names: Sequence[str], waypoints: np.ndarray, step_time: float, object_moves: bool) -> None:
         """Constant-rate motion through dense waypoints (a slide or a lift): each step takes at
@@ -355,6 +369,45 @@ class _TrajectoryBuilder:
             n = max(1, int(np.ceil(duration / self.dt)))
             samples += [a + (b - a) * k / n for k in range(1, n + 1)]
         self._append(name, kind, JointTrajectory.from_samples(tuple(names), np.array(samples), self.dt), object_moves)
+
+    def _dwell(self, name: str, kind: str, names: Sequence[str], duration: float | None = None) -> None:
+        """Hold the last command for `duration` (default: the servos' settling time) so that the
+        arm arrives where the plan says before the next phase starts (physics: position servos
+        lag behind a moving command)."""
+        q = self._vector(names)
+        n = max(1, int(np.ceil((self.settle_s if duration is None else duration) / self.dt)))
+        self._append(name, kind, JointTrajectory.from_samples(tuple(names), np.repeat(q[None], n + 1, axis=0), self.dt))
+
+    def _press_directions(self, adapted: AdaptedPreshape, object_pose: TablePose) -> dict[str, float]:
+        """Per joint of each touching finger, the direction (largest joint ±1) that moves its pad
+        into the object at the contact pose. The adaptation moved each finger from the template
+        toward the surface: along hand_q − template_hand_q when the template's pad lay outside
+        the object, back out of it (the reverse) when the template's pad lay inside."""
+        out: dict[str, float] = {}
+        for h in adapted.hands:
+            q = dict(h.hand_q)
+            self.query.set_configuration(np.array([self.state[n] for n in self.p._names]), object_pose)
+            self.query.set_arm(h.side, np.asarray(h.arm_q))
+            self.query.set_joints(dict(h.template_hand_q))
+            touching = {c.finger for c in h.contacts if c.in_contact}
+            for chain in finger_chains(self.p.scene, h.side):
+                if chain.name not in touching:
+                    continue
+                joints = [j for j in chain.joints if j in q and j in h.template_hand_q]
+                delta = np.array([q[j] - h.template_hand_q[j] for j in joints])
+                if np.max(np.abs(delta), initial=0.0) < 1e-6:
+                    continue
+                inside = self.query.geom_distance(chain.distal_geom)[0] < 0.0
+                direction = (-delta if inside else delta) / np.max(np.abs(delta))
+                out.update(zip(joints, map(float, direction)))
+        return out
+
+    def _pressed(self, adapted: AdaptedPreshape, directions: Mapping[str, float], amount: float) -> dict[str, float]:
+        """The adapted fingers commanded `amount` rad (largest joint of each finger) past contact
+        into the object (negative: away from it), within the joint limits."""
+        m = self.p.scene.model
+        q = {k: v for h in adapted.hands for k, v in h.hand_q.items()}
+        return {k: float(np.clip(v + amount * directions.get(k, 0.0), *m.joint(k).range)) for k, v in q.items()}
 
     def _ik_joint_values(self, side: str, q: Sequence[float]) -> dict[str, float]:
         return dict(zip(self.robot.ik_joints(side), map(float, q)))
@@ -371,28 +424,37 @@ class _TrajectoryBuilder:
             self._straight("shape preshape", "preshape", names, template)
             start_q = {k: v for h in adapted.hands for k, v in self._ik_joint_values(h.side, h.start_arm_q).items()}
             self._planned("approach preshape", "approach", names, start_q, object_pose)
+            self._dwell("arrive at preshape", "approach", names)
             contact_q = {k: v for h in adapted.hands for k, v in self._ik_joint_values(h.side, h.arm_q).items()}
             self._straight("reach object", "approach", names, contact_q)
-            pressed = {k: v for h in adapted.hands for k, v in h.hand_q.items()}
-            self._straight("press fingers", "squeeze", names, _squeezed(self.robot, pressed, cfg.squeeze * 0.5))
+            self._dwell("arrive at object", "approach", names)
+            directions = self._press_directions(adapted, object_pose)
+            self._straight("press fingers", "squeeze", names, self._pressed(adapted, directions, cfg.press))
+            self._dwell("hold press", "squeeze", names)
             waypoints = np.array([
                 np.concatenate([np.concatenate([slide.arm_paths[s][k], self._vector(self.robot.finger_joints(s))]) for s in sides])
                 for k in range(len(slide.object_poses))
             ])
             step = float(np.hypot(slide.object_poses[1].x - slide.object_poses[0].x, slide.object_poses[1].y - slide.object_poses[0].y)) if len(slide.object_poses) > 1 else 0.0
             self._through("slide", "slide", names, waypoints, max(step / cfg.slide_speed, self.dt), object_moves=True)
+            self._dwell("arrive at slide end", "slide", names)
             object_pose = slide.target
-            self._straight("release", "release", names, template)
+            # open away from the object (the template may lie inside it: returning there would press harder)
+            self._straight("release", "release", names, self._pressed(adapted, directions, -cfg.press))
             self._retreat(sides, names, object_pose)
         sides = [h.side for h in grasp.hands]
         names = self._joints(sides)
         opened = {k: v for h in grasp.hands for k, v in h.open_hand_q.items()}
         approach_q = {k: v for h in grasp.hands for k, v in self._ik_joint_values(h.side, h.approach_arm_q).items()}
         self._planned("to grasp", "move", names, {**opened, **approach_q}, object_pose)
+        self._dwell("arrive at grasp approach", "move", names)
         grasp_q = {k: v for h in grasp.hands for k, v in self._ik_joint_values(h.side, h.arm_q).items()}
         self._straight("grasp approach", "grasp", names, grasp_q)
+        self._dwell("arrive at grasp", "grasp", names)
         closed = {k: v for h in grasp.hands for k, v in h.hand_q.items()}
-        self._straight("close hand", "close", names, _squeezed(self.robot, closed, cfg.squeeze))
+        opened_all = {k: v for h in grasp.hands for k, v in h.open_hand_q.items()}
+        self._straight("close hand", "close", names, _squeezed(self.robot, closed, cfg.squeeze, opened_all))
+        self._dwell("hold grip", "close", names)
         self._lift(grasp, names, object_pose)
         return self.phases
 
@@ -412,6 +474,22 @@ class _TrajectoryBuilder:
             goal.update(self._ik_joint_values(side, result.q))
         self._straight("retreat", "retreat", names, goal)
 
+    def _wrist_locked_ik(self, side: str, q: np.ndarray):
+        """The arm's IK solver with the wrist joints held at their values in `q` (physics: the
+        hand's wrist servos are soft, kp 5 N m/rad; a wrist that turns during a lift rolls the
+        object out of the grip, so the arm alone carries the palm)."""
+        base = arm_ik(self.robot, side)
+        solver = copy.copy(base)
+        model = copy.copy(base.model)
+        limits = base.limits.copy()
+        for i, name in enumerate(base.joint_names):
+            if name in self.robot.wrist_joints(side):
+                limits[i] = (q[i] - 1e-6, q[i] + 1e-6)
+                model.jnt_range[model.joint(name).id] = limits[i]
+        solver.limits = limits
+        solver.mink_limits = [mink.ConfigurationLimit(model)]
+        return solver
+
     def _lift(self, grasp: GraspResult, names: Sequence[str], object_pose: TablePose) -> None:
         """Raise the palm(s) straight up by `lift_height` in 1 cm steps (IK, seeded step to step)."""
         steps = max(1, int(round(self.p.config.lift_height / 0.01)))
@@ -420,11 +498,12 @@ class _TrajectoryBuilder:
         seeds = {h.side: self._vector(self.robot.ik_joints(h.side)) for h in grasp.hands}
         fingers = {s: self._vector(self.robot.finger_joints(s)) for s in palms}
         waypoints = [self._vector(names)]
+        solvers = {side: self._wrist_locked_ik(side, seeds[side]) for side in palms}
         for k in range(1, steps + 1):
             row = []
             for side, palm in palms.items():
                 target = Pose(palm.pos + np.array([0.0, 0.0, 0.01 * k]), palm.rot)
-                result = arm_ik(self.robot, side).solve(target, seed=seeds[side], max_iterations=30)
+                result = solvers[side].solve(target, seed=seeds[side], max_iterations=30)
                 if not result.success:
                     raise PlanningFailure(f"the {side} arm cannot lift the object {0.01 * k:.2f} m")
                 seeds[side] = result.q
@@ -433,18 +512,32 @@ class _TrajectoryBuilder:
         self._through("lift", "lift", names, np.array(waypoints), 0.01 / 0.05, object_moves=True)
 
 
-def _squeezed(robot, values: Mapping[str, float], amount: float) -> dict[str, float]:
-    """Finger flexion commanded `amount` rad past the planned contact so the position servos press
-    (physics: a servo at its set point exerts no force). Joint limits are applied by the servos."""
+def _squeezed(robot, values: Mapping[str, float], amount: float, opened: Mapping[str, float]) -> dict[str, float]:
+    """Finger joints commanded `amount` rad (the largest joint of each finger, thumb included)
+    past the planned contact along the finger's closing direction `opened` → `values`, so that
+    the position servos press (physics: a servo at its set point exerts no force; the fingers'
+    J0–J1 tendon slack swallows the first ~0.1 rad). Fingers that did not close keep their
+    values; joint limits are applied by the servos."""
     out = dict(values)
-    for joint, value in values.items():
-        for side in robot.sides:
-            try:
-                local = robot.hand_local_name(side, joint)
-            except KeyError:
-                continue
-            if local[-2:] in ("J2", "J1") and not local.startswith("TH"):
-                out[joint] = value + amount
-            elif local in ("THJ3",):
-                out[joint] = value + amount
+    groups = [robot.finger_joints(side, finger) for side in robot.sides for finger in robot.finger_names()]
+    for joints in groups:
+        joints = [j for j in joints if j in values and j in opened]
+        delta = np.array([values[j] - opened[j] for j in joints])
+        if not joints or np.max(np.abs(delta)) < 1e-6:
+            continue
+        direction = delta / np.max(np.abs(delta))
+        out.update({j: values[j] + amount * d for j, d in zip(joints, direction)})
     return out
+
+
+def _servo_settle_time(scene: Scene, robot, factor: float = 5.0) -> float:
+    """Time (s) for the arms' position servos to close ~99 % of a step in their command: five
+    times the slowest arm joint's time constant damping / kp (a robot property, from the model)."""
+    m = scene.model
+    taus = []
+    arm = {j for s in robot.sides for j in robot.arm_joints(s)}
+    for a in range(m.nu):
+        joint = m.joint(int(m.actuator_trnid[a, 0]))
+        if joint.name in arm and m.actuator_gainprm[a, 0] > 0:
+            taus.append(float(m.dof_damping[m.jnt_dofadr[joint.id]]) / float(m.actuator_gainprm[a, 0]))
+    return factor * max(taus, default=0.1)
