@@ -158,7 +158,7 @@ def test_user_mesh_plan_renders_from_its_file(tmp_path, capsys):
     import trimesh
 
     mesh = tmp_path / "box_mm.stl"
-    trimesh.creation.box((70.0, 50.0, 120.0)).export(mesh)
+    trimesh.creation.box((90.0, 60.0, 40.0)).export(mesh)  # low enough to slide, not tip, when pushed at its top
     plan_path = tmp_path / "plan.json"
     assert main(["plan", "--mesh", str(mesh), "--mass", "0.3", "--units", "mm", "--pose", "0.8", "-0.5", "0.3", "--out", str(plan_path)]) == 0
     plan = Plan.load(plan_path)

@@ -7,7 +7,9 @@ within the final region", §5.3) — shortest slides first. For a target, the en
 T_wo(target) T_oh must have a collision-free arm solution; then the slide is interpolated
 (object position linearly, yaw linearly, steps ≤ `step` m and ≤ `turn_step` rad) with the object
 moving rigidly with the hand, as the paper assumes, and IK is solved along it seeded from the
-previous step. C_M is checked at every step: the arm solution exists and is continuous
+previous step. A direction in which the push would tip the object over (friction at its base
+against the push at the pads' height) is not slid (`tips_over`). C_M is checked at every step:
+the arm solution exists and is continuous
 (every joint moves less than `max_joint_step` rad between steps), nothing collides except the
 hand with the object, and the object stays supported (its centre over the table). The finger
 joints do not change, so the pads keep their contacts by construction.
@@ -127,6 +129,7 @@ class SlidePlanner:
         """The first valid slide into `region` (module docstring); the best partial one otherwise."""
         self._set_hands(hand_q)
         hold = self._hold(sides, arm_q, start)
+        self._push_height = self._contact_height(sides)
         best: SlidePlan | None = None
         for target in sample_targets(start, region, self.config, rng):
             plan = self._slide(sides, arm_q, hold, start, target)
@@ -137,11 +140,35 @@ class SlidePlanner:
         assert best is not None
         return best
 
+    def _contact_height(self, sides: Sequence[str]) -> float:
+        """Height above the table of the highest pad touching the object (where the push acts)."""
+        heights = [t.object_point[2] - self.scene.table.top_z for side in sides for t in self.query.fingertip_distances(side)
+                   if t.distance <= 2e-3 and np.all(np.isfinite(t.object_point))]
+        return float(max(heights)) if heights else float(self.scene.object.extents[2])
+
     def _set_hands(self, hand_q: dict[str, dict[str, float]]) -> None:
         for values in hand_q.values():
             self.query.set_joints(values)
 
+    def tips_over(self, start: TablePose, target: TablePose, push_height: float) -> bool:
+        """Whether pushing the object toward `target` with force applied `push_height` above the
+        table tips it instead of sliding it: the table's friction μ m g at the base and the push at
+        height h make a moment μ m g h that the weight resists with m g b/2, b/2 being the object's
+        extent (its convex hull's support) from its centre along the push, behind which it would
+        pivot. It slides when μ h < b/2 (with a 20 % margin)."""
+        direction = np.array([target.x - start.x, target.y - start.y, 0.0])
+        norm = float(np.linalg.norm(direction))
+        if norm < 1e-6:
+            return False
+        direction /= norm
+        hull = np.asarray(self.scene.object.mesh.convex_hull.vertices) @ yaw_rotation(start.yaw).T
+        lever = float(np.max(hull @ direction))  # the edge it would pivot about, ahead of the centre
+        return self.scene.object.friction * push_height > 0.8 * lever
+
     def _slide(self, sides: Sequence[str], arm_q: dict[str, np.ndarray], hold: dict[str, Pose], start: TablePose, target: TablePose) -> SlidePlan:
+        if self.tips_over(start, target, self._push_height):
+            return SlidePlan(False, target, start, (start,), {s: np.asarray([arm_q[s]]) for s in sides}, 0.0,
+                             "the object would tip over rather than slide in that direction")
         # the end pose first: cheap rejection of unreachable targets
         end_seeds = {s: arm_q[s] for s in sides}
         obj_end = _pose_matrix(target, self.centre_z)

@@ -1,0 +1,51 @@
+"""Sliding (phase 3): the tipping test, targets in the region, interpolation."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from pregrasp.knowledge.regions import RegionBounds
+from pregrasp.manipulate.slide import SlideConfig, SlidePlanner, interpolate, sample_targets
+from pregrasp.world.kinematics import SceneQuery
+from pregrasp.world.objects import load_library_object
+from pregrasp.world.scene import TablePose, scene_for
+
+
+def test_tall_narrow_object_tips_when_pushed_across_but_slides_along():
+    # stapler 0.20 x 0.04 x 0.06 m, table friction 0.4, pushed at its top (6 cm):
+    # across: 0.4 * 0.06 = 0.024 > 0.8 * 0.02 -> tips; along: 0.024 < 0.8 * 0.10 -> slides
+    planner = SlidePlanner(SceneQuery(scene_for(load_library_object("stapler"))))
+    start = TablePose(0.7, -0.4, 0.0)
+    assert planner.tips_over(start, TablePose(0.7, -0.2, 0.0), push_height=0.06)
+    assert not planner.tips_over(start, TablePose(0.5, -0.4, 0.0), push_height=0.06)
+    # turned by 90°, its long side lies along y
+    turned = TablePose(0.7, -0.4, math.pi / 2)
+    assert not planner.tips_over(turned, TablePose(0.7, -0.2, 0.0), push_height=0.06)
+
+
+def test_flat_object_never_tips():
+    planner = SlidePlanner(SceneQuery(scene_for(load_library_object("cd"))))
+    start = TablePose(0.7, -0.4, 0.3)
+    for angle in np.linspace(0, 2 * math.pi, 8, endpoint=False):
+        target = TablePose(0.7 + 0.2 * math.cos(angle), -0.4 + 0.2 * math.sin(angle), 0.3)
+        assert not planner.tips_over(start, target, push_height=0.0012)
+
+
+def test_targets_lie_in_the_region_nearest_first():
+    region = RegionBounds(0.31, 0.33, -0.55, -0.15)
+    start = TablePose(0.75, -0.35, 0.4)
+    targets = sample_targets(start, region, SlideConfig(targets=6, margin=0.0), np.random.default_rng(3))
+    assert len(targets) == 7
+    for t in targets:
+        assert region.contains(t.x, t.y) and abs(t.yaw - start.yaw) <= 0.6 + 1e-12
+    distances = [math.hypot(t.x - start.x, t.y - start.y) + 0.1 * abs(t.yaw - start.yaw) for t in targets]
+    assert distances == sorted(distances)
+
+
+def test_interpolation_steps():
+    poses = interpolate(TablePose(0.0, 0.0, 0.0), TablePose(0.1, 0.0, 0.2), step=0.01, turn_step=0.05)
+    assert len(poses) == 11 and poses[0] == TablePose(0.0, 0.0, 0.0) and poses[-1] == TablePose(0.1, 0.0, 0.2)
+    steps = [math.hypot(b.x - a.x, b.y - a.y) for a, b in zip(poses, poses[1:])]
+    assert max(steps) <= 0.01 + 1e-12
