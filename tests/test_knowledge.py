@@ -171,9 +171,11 @@ def test_region_geometry_is_a_pure_function(db):
 
 def test_rating_defaults(db):
     a1, a2, a3, a4 = db.rating.alpha
-    assert a3 > 5 * a1 + a2 + 7 * 2 * a4  # sat(C_S) dominates, see the file's comment
-    assert db.rating.qp_threshold > a3
-    assert len(db.rating.beta) == 3 and db.rating.size_reference_area == pytest.approx(0.72)
+    assert a3 > 2 * a1  # a satisfied C_S is worth more than two extra contacts (file comment)
+    assert db.rating.qp_threshold == pytest.approx(2 * a1 + a3)
+    b1, b2, b3 = db.rating.beta
+    assert b1 < 0 and b2 < 0 < b3
+    assert db.rating.size_reference_area == pytest.approx(0.72)
 
 
 # --- frames ------------------------------------------------------------------------------------
