@@ -171,9 +171,11 @@ def test_region_geometry_is_a_pure_function(db):
 
 def test_rating_defaults(db):
     a1, a2, a3, a4 = db.rating.alpha
-    assert a3 > 5 * a1 + a2 + 7 * 2 * a4  # sat(C_S) dominates, see the file's comment
-    assert db.rating.qp_threshold > a3
-    assert len(db.rating.beta) == 3 and db.rating.size_reference_area == pytest.approx(0.72)
+    assert a3 > 2 * a1  # a satisfied C_S is worth more than two extra contacts (file comment)
+    assert db.rating.qp_threshold == pytest.approx(2 * a1 + a3)
+    b1, b2, b3 = db.rating.beta
+    assert b1 < 0 and b2 < 0 < b3
+    assert db.rating.size_reference_area == pytest.approx(0.72)
 
 
 # --- frames ------------------------------------------------------------------------------------
@@ -391,3 +393,18 @@ def test_command_line_variants_match_the_schema():
     from pregrasp.knowledge.schema import VARIANTS
 
     assert cli_variants == VARIANTS
+
+
+def _objects_module():
+    from pregrasp.classify.library import objects_module
+
+    return objects_module()
+
+
+@pytest.mark.skipif(_objects_module() is None, reason="pregrasp.world.objects (the object library) is not in this checkout yet")
+def test_example_boxes_match_the_object_library(db):
+    """d of every preshape is its example object's bounding box in the object frame."""
+    objects = _objects_module()
+    for p in db.preshapes.values():
+        extents = objects.load_library_object(p.example_object).extents
+        assert np.allclose(extents, p.pose.d, atol=1.5e-3), (p.name, extents, p.pose.d)
