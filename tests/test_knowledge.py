@@ -395,16 +395,10 @@ def test_command_line_variants_match_the_schema():
     assert cli_variants == VARIANTS
 
 
-def _objects_module():
-    from pregrasp.classify.library import objects_module
-
-    return objects_module()
-
-
-@pytest.mark.skipif(_objects_module() is None, reason="pregrasp.world.objects (the object library) is not in this checkout yet")
 def test_example_boxes_match_the_object_library(db):
     """d of every preshape is its example object's bounding box in the object frame."""
-    objects = _objects_module()
+    from pregrasp.world.objects import load_library_object
+
     for p in db.preshapes.values():
-        extents = objects.load_library_object(p.example_object).extents
+        extents = load_library_object(p.example_object).extents
         assert np.allclose(extents, p.pose.d, atol=1.5e-3), (p.name, extents, p.pose.d)
