@@ -141,12 +141,13 @@ class Planner:
                 grasp = self._grasp(list(types.values()), pose, started)
                 if grasp.success:
                     try:
-                        return self._build(pose, pose, None, None, None, grasp, category, name, bounds, "pregrasp", seed, started)
+                        return self._build(pose, pose, [], None, grasp, category, name, bounds, "pregrasp", seed, started)
                     except PlanningFailure as failure:
                         failures.append(f"in {region} already, grasp found, but {failure}")
                         continue
                 failures.append(f"in {region} already but {grasp.reason}")
         current = pose
+        performed: list[tuple[AdaptedPreshape, SlidePlan]] = []  # slides already made before a restart
         for restart in range(self.config.restarts + 1):
             adaptation = self._timed("pregrasp", adapt_preshapes, self.scene, current,
                                      category_inputs(self.db, category, self.scene, current), adapter=self.adapter)
@@ -188,12 +189,17 @@ class Planner:
                         self.grasps.seeds = {}
                         if grasp.success:
                             try:
-                                return self._build(pose, slide.target, adapted, slide, preshape.name, grasp, category, manipulation.name,
-                                                   bounds, "pregrasp", seed, started)
+                                return self._build(pose, slide.target, [*performed, (adapted, slide)], preshape.name, grasp, category,
+                                                   manipulation.name, bounds, "pregrasp", seed, started)
                             except PlanningFailure as failure:  # the arm motions between the phases failed: go on searching
                                 failures.append(f"{adapted.name}/{manipulation.name}: {failure}")
                                 continue
                         failures.append(f"{adapted.name}/{manipulation.name}: slid, but {grasp.reason}")
+                        # a slide that reached F is the best manipulation by Q_m (d = 0, no violation):
+                        # the §4.2 restart may go on from where it left the object
+                        q_m = manipulation_score(0.0, 0.0, False, ManipulationWeights(*self.db.rating.beta))
+                        if best_partial is None or q_m > best_partial[0]:
+                            best_partial = (q_m, slide, adapted)
             # §4.2: no manipulation reached F — perform the best partial one and adapt again there
             if best_partial is None or restart == self.config.restarts:
                 break
@@ -201,6 +207,7 @@ class Planner:
             if np.hypot(reached.x - current.x, reached.y - current.y) < 0.01:
                 break
             self.stats["restarts"] = self.stats.get("restarts", 0) + 1
+            performed.append((best_partial[2], best_partial[1]))
             current = reached
         raise PlanningFailure("; ".join(dict.fromkeys(failures))[:2000] or "no plan")
 
@@ -215,7 +222,7 @@ class Planner:
             grasp = self._grasp([types[i]], pose, started)
             if grasp.success:
                 try:
-                    return self._build(pose, pose, None, None, None, grasp, None, None, None, "direct", seed, started)
+                    return self._build(pose, pose, [], None, grasp, None, None, None, "direct", seed, started)
                 except PlanningFailure as failure:
                     reasons.append(f"{types[i].name}: grasp found, but {failure}")
                     continue
@@ -281,12 +288,12 @@ class Planner:
             timings_s={**self.timers, "total": total}, stats={**self.stats, "grasp_rejections": dict(self.grasps.rejections)},
         )
 
-    def _build(self, start_pose: TablePose, grasp_pose: TablePose, adapted: AdaptedPreshape | None, slide: SlidePlan | None,
+    def _build(self, start_pose: TablePose, grasp_pose: TablePose, slides: Sequence[tuple[AdaptedPreshape, SlidePlan]],
                preshape: str | None, grasp: GraspResult, category: ObjectCategory | None, manipulation: str | None,
                bounds: RegionBounds | None, strategy: str, seed: int, started: float) -> Plan:
         t0 = time.perf_counter()
         try:
-            phases = _TrajectoryBuilder(self, seed).build(start_pose, adapted, slide, grasp, grasp_pose)
+            phases = _TrajectoryBuilder(self, seed).build(start_pose, slides, grasp, grasp_pose)
         finally:
             self.timers["trajectory"] += time.perf_counter() - t0
         obj = self.scene.object
@@ -295,7 +302,7 @@ class Planner:
             robot=self.robot.description.name, object=obj.name, object_mass=obj.mass, object_extents=tuple(map(float, obj.extents)),
             strategy=strategy, seed=seed, success=True, failure="", start_pose=start_pose, final_pose=grasp_pose,
             category=category.name if category else None, preshape=preshape, manipulation=manipulation, grasp_type=grasp.grasp_type,
-            epsilon=grasp.epsilon, slid=slide is not None,
+            epsilon=grasp.epsilon, slid=bool(slides),
             final_region={"x_min": bounds.x_min, "x_max": bounds.x_max, "y_min": bounds.y_min, "y_max": bounds.y_max} if bounds else None,
             hands=tuple(h.side for h in grasp.hands), initial_configuration=dict(zip(self._names, map(float, self.home))),
             phases=tuple(phases), timings_s={**self.timers, "total": total},
@@ -413,11 +420,12 @@ class _TrajectoryBuilder:
         return dict(zip(self.robot.ik_joints(side), map(float, q)))
 
     # -- the phases
-    def build(self, start_pose: TablePose, adapted: AdaptedPreshape | None, slide: SlidePlan | None, grasp: GraspResult,
+    def build(self, start_pose: TablePose, slides: Sequence[tuple[AdaptedPreshape, SlidePlan]], grasp: GraspResult,
               grasp_pose: TablePose) -> list[PlanPhase]:
+        """Phases for the slides performed in order (more than one after a §4.2 restart), then the grasp."""
         cfg = self.p.config
         object_pose = start_pose
-        if adapted is not None and slide is not None:
+        for adapted, slide in slides:
             sides = [h.side for h in adapted.hands]
             names = self._joints(sides)
             template = {k: v for h in adapted.hands for k, v in h.template_hand_q.items()}
@@ -438,7 +446,7 @@ class _TrajectoryBuilder:
             step = float(np.hypot(slide.object_poses[1].x - slide.object_poses[0].x, slide.object_poses[1].y - slide.object_poses[0].y)) if len(slide.object_poses) > 1 else 0.0
             self._through("slide", "slide", names, waypoints, max(step / cfg.slide_speed, self.dt), object_moves=True)
             self._dwell("arrive at slide end", "slide", names)
-            object_pose = slide.target
+            object_pose = slide.reached
             # open away from the object (the template may lie inside it: returning there would press harder)
             self._straight("release", "release", names, self._pressed(adapted, directions, -cfg.press))
             self._retreat(sides, names, object_pose)
