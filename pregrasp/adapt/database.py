@@ -9,6 +9,7 @@ as §5.2 asks — and the rating weights and threshold come from the database.
 
 from __future__ import annotations
 
+import functools
 import math
 
 from pregrasp.adapt.preshapes import AdaptationConfig, HandInput, PreshapeInput
@@ -20,8 +21,10 @@ from pregrasp.world.kinematics import SceneQuery
 from pregrasp.world.scene import Scene, TablePose
 
 
+@functools.lru_cache(maxsize=32)
 def scene_anchors(scene: Scene) -> SceneAnchors:
-    """The numbers final regions are defined against, read off the scene at the robot's home pose."""
+    """The numbers final regions are defined against, read off the scene at the robot's home pose
+    (cached per scene: planning loops resolve regions many times)."""
     query = SceneQuery(scene)
     shoulders = {side: float(query.shoulder_position(side)[1]) for side in scene.robot.sides}
     torso = scene.robot.description.torso

@@ -79,6 +79,14 @@ class Constraint:
     value: bool | int | float
 
 
+def constraint_value(constraints: tuple[Constraint, ...], name: str, default: bool | int | float | None = None) -> bool | int | float | None:
+    """The value of the constraint called `name`, or `default` when there is none."""
+    for item in constraints:
+        if item.name == name:
+            return item.value
+    return default
+
+
 @dataclass(frozen=True)
 class StartingPose:
     """The starting-pose tuple (x_s, f, d, r, w) of eq. (4) with the retargeting modes of §4.3."""
@@ -139,10 +147,7 @@ class Preshape:
         return tuple(h.hand for h in self.hands)
 
     def constraint(self, name: str, default: bool | int | float | None = None) -> bool | int | float | None:
-        for item in self.constraints:
-            if item.name == name:
-                return item.value
-        return default
+        return constraint_value(self.constraints, name, default)
 
 
 @dataclass(frozen=True)
@@ -156,10 +161,7 @@ class Manipulation:
     description: str
 
     def constraint(self, name: str, default: bool | int | float | None = None) -> bool | int | float | None:
-        for item in self.constraints:
-            if item.name == name:
-                return item.value
-        return default
+        return constraint_value(self.constraints, name, default)
 
 
 @dataclass(frozen=True)
