@@ -35,7 +35,7 @@ from pregrasp.adapt.database import adaptation_config, category_inputs, object_d
 from pregrasp.adapt.preshapes import AdaptedPreshape, PreshapeAdapter, adapt_preshapes
 from pregrasp.adapt.rating import ManipulationWeights, manipulation_score
 from pregrasp.classify.classifier import classify
-from pregrasp.grasp.search import GraspResult, GraspSearch, GraspSearchConfig, template_from_grasp_type
+from pregrasp.grasp.search import GraspResult, GraspSearch, GraspSearchConfig, HandGrasp, template_from_grasp_type
 from pregrasp.knowledge.regions import RegionBounds, resolve_region
 from pregrasp.knowledge.schema import ObjectCategory, TemplateDatabase
 from pregrasp.manipulate.slide import SlideConfig, SlidePlan, SlidePlanner
@@ -43,6 +43,7 @@ from pregrasp.motion.plan import plan_motion
 from pregrasp.motion.timing import acceleration_limits, time_parametrize, velocity_limits
 from pregrasp.motion.trajectory import JointTrajectory
 from pregrasp.plan import Plan, PlanPhase
+from pregrasp.sim.execute import Phase, execute
 from pregrasp.world.kinematics import Pose, SceneQuery, arm_ik, finger_chains
 from pregrasp.world.scene import Scene, TablePose
 
@@ -69,6 +70,10 @@ class PlannerConfig:
     arm_speed: float = 0.5  # free and approach motions at this fraction of the joint velocity limits (the servos lag v × damping / kp and saturate)
     press: float = 0.2  # rad: slide fingers commanded past contact into the object so that they press while dragging
     adaptation_preshapes: int = 4  # adapted preshapes tried, best first
+    physics_check: bool = True  # a stable grasp must also close, squeeze and lift the object in physics
+    physics_checks: int = 12  # grasps checked in physics per plan at most (a count: repeatable)
+    physics_lift: float = 0.05  # m the check lifts; it passes when the object rose `physics_rise` of it
+    physics_rise: float = 0.8
 
 
 class PlanningFailure(Exception):
@@ -87,18 +92,31 @@ class Planner:
         self.adapter = PreshapeAdapter(scene, adaptation_config(db))
         self.slider = SlidePlanner(self.query, SlideConfig())
         self.grasps = GraspSearch(self.query, GraspSearchConfig(max_candidates=config.grasp_candidates))
+        if config.physics_check:
+            self.grasps.validate = self._physics_check
+        self.physics_checks_used = 0
         self.anchors = scene_anchors(scene)
         self.home = scene.home_configuration()
+        self.start = self.home  # where the robot starts the plan being made (`plan`)
+        self._physics_verdicts: dict[tuple, str | None] = {}
         self._names = list(scene.joint_names)
 
     # ------------------------------------------------------------------------------------------
-    def plan(self, pose: TablePose, strategy: str = "pregrasp", seed: int = 0) -> Plan:
+    def plan(self, pose: TablePose, strategy: str = "pregrasp", seed: int = 0, start: np.ndarray | None = None) -> Plan:
+        """Plan the acquisition of the object lying at `pose`. The robot starts at `start` (all
+        scene joints, `scene.joint_names` order; default: its home configuration), e.g. where a
+        closed-loop execution left it; the search itself always seeds from home."""
         if strategy not in STRATEGIES:
             raise ValueError(f"unknown strategy {strategy!r} (known: {', '.join(STRATEGIES)})")
         started = time.perf_counter()
+        self.start = np.array(self.home if start is None else start, dtype=float)
+        if self.start.shape != self.home.shape:
+            raise ValueError(f"start must have one value per scene joint ({len(self.home)}), not shape {self.start.shape}")
         self.timers = {"pregrasp": 0.0, "grasp": 0.0, "trajectory": 0.0}
         self.stats: dict[str, int] = {}
         self.grasp_candidates_used = 0
+        self.physics_checks_used = 0
+        self._physics_verdicts: dict[tuple, str | None] = {}
         self.grasps.rejections.clear()
         rng = np.random.default_rng(seed)
         try:
@@ -276,6 +294,43 @@ class Planner:
             last = replace(last, reason=f"no stable grasp ({why})" if why else last.reason)
         return last
 
+    def _physics_check(self, hands: Sequence[HandGrasp], object_pose: TablePose) -> str | None:
+        """Close, squeeze and lift a kinematically stable grasp in physics (`pregrasp.sim`, the
+        judge's contact model): the hands start at their grasp poses with the fingers open and
+        the object at rest at `object_pose`; the phases are the plan's own (`close_and_lift`)
+        with a lift of `physics_lift`. Fails when the object rose less than `physics_rise` of it
+        (the kinematic test assumes rigid contacts at the planned points; in physics the pads
+        squeeze, roll and slip). Returns the reason it failed, or None."""
+        cfg = self.config
+        key = (round(object_pose.x, 4), round(object_pose.y, 4), round(object_pose.yaw, 4),
+               *((h.side, *np.round(h.arm_q, 4), *np.round(list(h.hand_q.values()), 4)) for h in hands))
+        if key in self._physics_verdicts:  # the same grasp again (e.g. after a §4.2 restart)
+            return self._physics_verdicts[key]
+        if self.physics_checks_used >= cfg.physics_checks:
+            return "physics check budget used up"
+        self.physics_checks_used += 1
+        self._physics_verdicts[key] = why = self._physics_lift(hands, object_pose)
+        return why
+
+    def _physics_lift(self, hands: Sequence[HandGrasp], object_pose: TablePose) -> str | None:
+        cfg = self.config
+        self.stats["physics_checks"] = self.physics_checks_used
+        builder = _TrajectoryBuilder(self, 0)
+        for h in hands:
+            builder.state.update(builder._ik_joint_values(h.side, h.arm_q))
+            builder.state.update(h.open_hand_q)
+        initial = np.array([builder.state[n] for n in self._names])
+        try:
+            builder.close_and_lift(hands, object_pose, cfg.physics_lift)
+        except PlanningFailure:
+            return "cannot lift (IK)"
+        phases = [Phase(p.name, p.kind, p.trajectory, hands[0].side) for p in builder.phases]
+        record = execute(self.scene, phases, initial, object_pose, settle_s=0.02, hold_s=0.2, disturbance=None)
+        rise = float(record.hold.object_final[2] - record.rest_pose[2])
+        if rise < cfg.physics_rise * cfg.physics_lift:
+            return "not lifted in physics"
+        return None
+
     # ------------------------------------------------------------------------------------------
     def _failed(self, pose: TablePose, strategy: str, seed: int, reason: str, started: float) -> Plan:
         obj = self.scene.object
@@ -284,7 +339,7 @@ class Planner:
             robot=self.robot.description.name, object=obj.name, object_mass=obj.mass, object_extents=tuple(map(float, obj.extents)),
             strategy=strategy, seed=seed, success=False, failure=reason, start_pose=pose, final_pose=None, category=None,
             preshape=None, manipulation=None, grasp_type=None, epsilon=None, slid=False, final_region=None, hands=(),
-            initial_configuration=dict(zip(self._names, map(float, self.home))), phases=(),
+            initial_configuration=dict(zip(self._names, map(float, self.start))), phases=(),
             timings_s={**self.timers, "total": total}, stats={**self.stats, "grasp_rejections": dict(self.grasps.rejections)},
         )
 
@@ -304,7 +359,7 @@ class Planner:
             category=category.name if category else None, preshape=preshape, manipulation=manipulation, grasp_type=grasp.grasp_type,
             epsilon=grasp.epsilon, slid=bool(slides),
             final_region={"x_min": bounds.x_min, "x_max": bounds.x_max, "y_min": bounds.y_min, "y_max": bounds.y_max} if bounds else None,
-            hands=tuple(h.side for h in grasp.hands), initial_configuration=dict(zip(self._names, map(float, self.home))),
+            hands=tuple(h.side for h in grasp.hands), initial_configuration=dict(zip(self._names, map(float, self.start))),
             phases=tuple(phases), timings_s={**self.timers, "total": total},
             stats={**self.stats, "grasp_candidates": grasp.candidates},
         )
@@ -319,7 +374,7 @@ class _TrajectoryBuilder:
         self.robot = planner.robot
         self.seed = seed
         self.dt = planner.config.dt
-        self.state = {n: float(v) for n, v in zip(planner._names, planner.home)}
+        self.state = {n: float(v) for n, v in zip(planner._names, planner.start)}
         self.phases: list[PlanPhase] = []
         self.settle_s = _servo_settle_time(planner.scene, planner.robot)
 
@@ -459,12 +514,17 @@ class _TrajectoryBuilder:
         grasp_q = {k: v for h in grasp.hands for k, v in self._ik_joint_values(h.side, h.arm_q).items()}
         self._straight("grasp approach", "grasp", names, grasp_q)
         self._dwell("arrive at grasp", "grasp", names)
-        closed = {k: v for h in grasp.hands for k, v in h.hand_q.items()}
-        opened_all = {k: v for h in grasp.hands for k, v in h.open_hand_q.items()}
-        self._straight("close hand", "close", names, _squeezed(self.robot, closed, cfg.squeeze, opened_all))
-        self._dwell("hold grip", "close", names)
-        self._lift(grasp, names, object_pose)
+        self.close_and_lift(grasp.hands, object_pose, cfg.lift_height)
         return self.phases
+
+    def close_and_lift(self, hands: Sequence[HandGrasp], object_pose: TablePose, height: float) -> None:
+        """From the hands at their grasp poses: close (squeezed past contact), hold, lift by `height`."""
+        names = self._joints([h.side for h in hands])
+        closed = {k: v for h in hands for k, v in h.hand_q.items()}
+        opened = {k: v for h in hands for k, v in h.open_hand_q.items()}
+        self._straight("close hand", "close", names, _squeezed(self.robot, closed, self.p.config.squeeze, opened))
+        self._dwell("hold grip", "close", names)
+        self._lift(hands, names, object_pose, height)
 
     def _retreat(self, sides: Sequence[str], names: Sequence[str], object_pose: TablePose) -> None:
         goal = {}
@@ -498,12 +558,12 @@ class _TrajectoryBuilder:
         solver.mink_limits = [mink.ConfigurationLimit(model)]
         return solver
 
-    def _lift(self, grasp: GraspResult, names: Sequence[str], object_pose: TablePose) -> None:
-        """Raise the palm(s) straight up by `lift_height` in 1 cm steps (IK, seeded step to step)."""
-        steps = max(1, int(round(self.p.config.lift_height / 0.01)))
+    def _lift(self, hands: Sequence[HandGrasp], names: Sequence[str], object_pose: TablePose, height: float) -> None:
+        """Raise the palm(s) straight up by `height` in 1 cm steps (IK, seeded step to step)."""
+        steps = max(1, int(round(height / 0.01)))
         self._sync_query(object_pose)
-        palms = {h.side: self.query.palm_pose(h.side) for h in grasp.hands}
-        seeds = {h.side: self._vector(self.robot.ik_joints(h.side)) for h in grasp.hands}
+        palms = {h.side: self.query.palm_pose(h.side) for h in hands}
+        seeds = {h.side: self._vector(self.robot.ik_joints(h.side)) for h in hands}
         fingers = {s: self._vector(self.robot.finger_joints(s)) for s in palms}
         waypoints = [self._vector(names)]
         solvers = {side: self._wrist_locked_ik(side, seeds[side]) for side in palms}

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -65,6 +65,7 @@ class GraspSearchConfig:
     tilts_deg: tuple[float, ...] = (0.0, 45.0, 90.0, -45.0, -90.0)
     curled: float = 1.2  # rad of J2 flexion: a finger curled this far takes no part in the grasp
     turns: int = 8
+    opposition_weight: float = 1.5  # ordering: weight of the closing axis' alignment with the spanned extent
     grid: int = 3
     refinements: int = 1
     reach_radius: float = 1.10
@@ -127,6 +128,10 @@ class GraspSearch:
         self.rejections: dict[str, int] = {}
         self._centres: dict[tuple[str, str], np.ndarray] = {}
         self.seeds: dict[str, tuple[np.ndarray, ...]] = {}  # extra IK seeds per arm, tried before home
+        # a last check of a kinematically stable grasp (e.g. the planner's physics check): the
+        # reason it fails, or None when it passes
+        self.validate: Callable[[tuple[HandGrasp, ...], TablePose], str | None] | None = None
+        self._object_pose: TablePose | None = None
 
     def _reject(self, why: str) -> None:
         self.rejections[why] = self.rejections.get(why, 0) + 1
@@ -159,9 +164,30 @@ class GraspSearch:
                 if not flexion or flexion[0] < self.config.curled:
                     taking_part.append(tips[finger])
             fingers = np.mean(taking_part, axis=0) if taking_part else np.mean([t for f, t in tips.items() if f != "th"], axis=0)
-            self._centres[key] = 0.5 * (tips["th"] + fingers) if "th" in tips else fingers
+            centre = 0.5 * (tips["th"] + fingers) if "th" in tips else fingers
+            axis = fingers - tips["th"] if "th" in tips else np.zeros(3)
+            norm = float(np.linalg.norm(axis))
+            self._centres[key] = (centre, axis / norm if norm > 1e-6 else np.zeros(3))
             self.query.set_configuration(saved)
-        return self._centres[key]
+        return self._centres[key][0]
+
+    def closing_axis(self, side: str, template: GraspTemplate) -> np.ndarray:
+        """Unit vector from the thumb tip to the fingers' mean tip in the palm frame (zero without
+        a thumb): the line along which the template squeezes."""
+        self.grasp_centre(side, template)
+        return self._centres[(side, template.name)][1]
+
+    def _squeeze_axis(self, approach: str, object_pose: TablePose) -> np.ndarray | None:
+        """The object extent the grasp spans (the one `Planner._fits` compares with the aperture),
+        as a world direction: its thickness (z) from the near or far side or from below, its
+        narrower horizontal extent from above; None from a lateral side (wraps close round it)."""
+        if approach in ("near", "far", "bottom"):
+            return np.array([0.0, 0.0, 1.0])
+        if approach == "top":
+            ext = np.asarray(self.scene.object.extents, dtype=float)
+            local = np.array([1.0, 0.0, 0.0]) if ext[0] <= ext[1] else np.array([0.0, 1.0, 0.0])
+            return yaw_rotation(object_pose.yaw) @ local
+        return None
 
     def candidates(self, side: str, template: GraspTemplate, object_pose: TablePose, density: int) -> list[Pose]:
         """Palm poses that put the template's grasp centre at points of the object near its
@@ -179,6 +205,8 @@ class GraspSearch:
         reach_dir[2] = 0.0
         reach_dir /= max(np.linalg.norm(reach_dir), 1e-9)
         grasp_centre = self.grasp_centre(side, template)
+        closing = self.closing_axis(side, template)
+        squeeze = self._squeeze_axis(approach, object_pose)
         grid = cfg.grid * density
         turns = cfg.turns * density
         down = np.array([0.0, 0.0, -1.0])
@@ -204,6 +232,10 @@ class GraspSearch:
                     palm_rot = palm_rotation(r, w)
                     # natural: fingers pointing away from the shoulder and, from a side, into the object
                     natural = float(np.dot(w, reach_dir)) + 0.3 * float(-w[2]) + (0.5 * float(np.dot(w, -n)) if side_face else 0.0)
+                    if squeeze is not None:
+                        # thumb and fingers close across the extent the grasp spans (a pinch of a
+                        # disc's edge: thumb below, fingers above, not both on its rim)
+                        natural += cfg.opposition_weight * abs(float(np.dot(palm_rot @ closing, squeeze)))
                     for inward in cfg.inward:
                         for o1 in offsets:
                             for o2 in offsets:
@@ -301,6 +333,12 @@ class GraspSearch:
         if not carries_weight(self.query, contacts, template.hand_friction):
             self._reject("cannot carry the weight")
             return None
+        if self.validate is not None and self._object_pose is not None:
+            why = self.validate(tuple(hands), self._object_pose)
+            self.query.set_object(self._object_pose)
+            if why is not None:
+                self._reject(why)
+                return None
         return eps, contacts, hands
 
     def search(self, template: GraspTemplate, object_pose: TablePose, started: float | None = None, limit: int | None = None) -> GraspResult:
@@ -309,6 +347,7 @@ class GraspSearch:
         limit = self.config.max_candidates if limit is None else min(limit, self.config.max_candidates)
         started = time.perf_counter() if started is None else started
         self.query.set_object(object_pose)
+        self._object_pose = object_pose
         home = self.scene.home_configuration()
         tried = 0
         for density in range(1, self.config.refinements + 2):

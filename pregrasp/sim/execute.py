@@ -56,6 +56,12 @@ JUMP_WINDOW_S = 0.01
 """A trajectory may not move a joint more than 0.2 rad within any 10 ms (nor jump 0.2 rad
 between phases): faster commands make the servos saturate and hit like a hammer."""
 
+Replanner = Callable[["PhaseRecord", mujoco.MjData, np.ndarray], "Sequence[Phase] | None"]
+"""Closed-loop hook: called after each phase with its record, the live `MjData` (it may read
+the object's actual pose; a test may nudge the object and call `mj_forward`) and the robot's
+current command (all scene joints, a copy); returns phases that replace the rest of the plan,
+or None to go on with it."""
+
 Observer = Callable[[str, mujoco.MjData], None]
 """Called with the phase name and the live `MjData` at every recorded sample (e.g. to film it);
 it must not change the data."""
@@ -493,10 +499,13 @@ def execute(
     disturbance: Disturbance | None = Disturbance(),
     settings: PhysicsSettings = DEFAULT_SETTINGS,
     observer: Observer | None = None,
+    replan: Replanner | None = None,
 ) -> ExecutionRecord:
     """Execute `phases` open-loop from `initial_q` (all scene joints, `scene.joint_names` order)
     with the object at `object_pose`; see the module docstring. `disturbance=None` skips the
-    push test; `observer` sees every recorded sample (not the pushes). Raises `PlanError` for a plan that cannot run, before stepping anything."""
+    push test; `observer` sees every recorded sample (not the pushes); `replan` may replace the
+    rest of the plan after any phase (closed loop; its phases are validated the same way from
+    the current command). Raises `PlanError` for a plan that cannot run, before stepping anything."""
     if scene.object is None or scene.object_qpos is None:
         raise PlanError("the scene has no object to act on")
     compiled = validate_plan(scene, phases, initial_q)
@@ -519,7 +528,11 @@ def execute(
     first_side = compiled[0].side
     settle = runner.run("settle", "settle", first_side, round(settle_s / dt))
     records = []
-    for item in compiled:
+    queue = list(compiled)
+    k = 0
+    while k < len(queue):
+        item = queue[k]
+        k += 1
         traj = item.phase.trajectory
         steps = round(traj.duration / dt)
         times = traj.start_time + dt * np.arange(1, steps + 1)
@@ -530,7 +543,11 @@ def execute(
             runner.command[item.columns] = traj.positions[-1]
             runner.apply_command()
         records.append(runner.run(item.phase.name, item.phase.kind, item.side, steps, targets, item.columns))
-    last_side = compiled[-1].side
+        if replan is not None:
+            rest = replan(records[-1], runner.data, runner.command.copy())
+            if rest is not None:
+                queue = queue[:k] + list(validate_plan(scene, rest, runner.command)) if rest else queue[:k]
+    last_side = queue[-1].side
     hold = runner.run("hold", "hold", last_side, round(hold_s / dt))
     sim_s = float(runner.data.time)
     wall_s = time.perf_counter() - wall
