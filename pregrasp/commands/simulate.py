@@ -20,6 +20,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     parser = subparsers.add_parser("simulate", help="execute a plan in physics and judge whether the object slid and was lifted")
     parser.add_argument("plan", metavar="PLAN.json")
     parser.add_argument("--video", metavar="FILE.mp4|.gif", help="record the execution")
+    parser.add_argument("--closed-loop", action="store_true",
+                        help="after each slide, read the object's actual pose and re-plan the rest from there (paper §6.5)")
     parser.add_argument("--no-disturbance", action="store_true", help="skip the 10 x weight push test")
     parser.add_argument("--force", action="store_true", help="overwrite --video if it exists")
     add_robot_argument(parser)
@@ -44,12 +46,23 @@ def run(args: argparse.Namespace) -> CommandResult:
         raise PlanFileError(f"{args.plan}: the plan has no motion (it failed: {plan.failure})")
     scene = scene_of(plan, robot_from_args(args))
     film = Film(scene) if video is not None else None
-    record, verdict = execute_plan(scene, plan, disturbance=not args.no_disturbance, observer=film)
+    notes: tuple[str, ...] = ()
+    if args.closed_loop:
+        from pregrasp.knowledge.loader import load_database
+        from pregrasp.planner import Planner
+        from pregrasp.sim.closed_loop import execute_closed_loop
+
+        result = execute_closed_loop(scene, plan, Planner(scene, load_database()), disturbance=not args.no_disturbance,
+                                     observer=film)
+        verdict, notes = result.verdict, result.notes
+    else:
+        _, verdict = execute_plan(scene, plan, disturbance=not args.no_disturbance, observer=film)
     if film is not None:
         film.write(plan, video)
-    payload = {**verdict.to_dict(), "video": str(video) if video else None}
-    return CommandResult(payload=payload, text=verdict_text(verdict) + (f"\nvideo: {video}" if video else ""),
-                         exit_code=0 if verdict.success else 1)
+    payload = {**verdict.to_dict(), "closed_loop": bool(args.closed_loop), "replanning": list(notes),
+               "video": str(video) if video else None}
+    text = "\n".join([*(f"closed loop: {n}" for n in notes), verdict_text(verdict)]) + (f"\nvideo: {video}" if video else "")
+    return CommandResult(payload=payload, text=text, exit_code=0 if verdict.success else 1)
 
 
 class Film:

@@ -40,15 +40,14 @@ def contact_wrenches(
     if not length > 0:
         raise ValueError("the characteristic length must be positive")
     angles = 2.0 * np.pi * np.arange(edges) / edges
-    wrenches = []
+    cos, sin = np.cos(angles)[:, None], np.sin(angles)[:, None]
+    blocks = []
     for p, n in zip(points, normals):
         n = n / np.linalg.norm(n)
         t1, t2 = tangent_basis(n)
-        arm = p - centre
-        for a in angles:
-            f = n + friction * (np.cos(a) * t1 + np.sin(a) * t2)
-            wrenches.append(np.concatenate([f, np.cross(arm, f) / length]))
-    return np.array(wrenches)
+        forces = n[None, :] + friction * (cos * t1[None, :] + sin * t2[None, :])  # (edges, 3)
+        blocks.append(np.hstack([forces, np.cross(p - centre, forces) / length]))
+    return np.vstack(blocks) if blocks else np.zeros((0, 6))
 
 
 def epsilon_of_wrenches(wrenches: np.ndarray) -> float:
@@ -56,6 +55,10 @@ def epsilon_of_wrenches(wrenches: np.ndarray) -> float:
     w = np.asarray(wrenches, dtype=float)
     if len(w) <= w.shape[1] or np.linalg.matrix_rank(w, tol=1e-9) < w.shape[1]:
         return 0.0  # the wrenches do not span the space: some direction cannot be resisted
+    if w.shape[1] == 6 and not (_origin_interior(w[:, :3]) and _origin_interior(w[:, 3:])):
+        # exact shortcut: the projection of a hull with the origin inside contains the origin
+        # too, so forces or torques alone that cannot oppose every direction mean epsilon 0
+        return 0.0
     try:
         hull = ConvexHull(w)
     except QhullError:
@@ -63,6 +66,15 @@ def epsilon_of_wrenches(wrenches: np.ndarray) -> float:
     # Facet equations a·x + b <= 0 inside, with |a| = 1: the origin's distance to facet is -b.
     offsets = -hull.equations[:, -1]
     return float(max(0.0, offsets.min()))
+
+
+def _origin_interior(points: np.ndarray) -> bool:
+    """Whether the origin lies strictly inside conv(points) (3-D, cheap next to the 6-D hull)."""
+    try:
+        hull = ConvexHull(points)
+    except QhullError:
+        return False  # flat or degenerate: no interior
+    return bool(np.all(hull.equations[:, -1] < -1e-12))
 
 
 def ferrari_canny_epsilon(

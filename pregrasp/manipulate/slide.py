@@ -38,7 +38,10 @@ class SlideConfig:
     step: float = 0.01  # m of object motion between IK steps
     turn_step: float = 0.05  # rad of object yaw between IK steps
     max_joint_step: float = 0.15  # rad: C_M continuity threshold (the database's max_joint_step)
-    margin: float = 0.02  # m: targets keep this far inside the region's edges
+    margin: float = 0.02  # m: targets keep this far inside the region's edges ...
+    margin_fraction: float = 0.25  # ... or this fraction of the region's width, whichever is more
+    slip_allowance: float = 0.03  # m: the first target lies this much deeper in the region along the slide (measured shortfalls 1.4–3.8 cm over 30–40 cm slides)
+    edge_clearance: float = 0.003  # m: ... but at least this far inside the region's edges
 
 
 @dataclass(frozen=True)
@@ -59,9 +62,13 @@ def _pose_matrix(pose: TablePose, centre_z: float) -> Pose:
 
 
 def sample_targets(start: TablePose, region: RegionBounds, config: SlideConfig, rng: np.random.Generator) -> list[TablePose]:
-    """Seeded target poses in the region (shrunk by the margin), nearest first."""
-    x0, x1 = region.x_min + config.margin, region.x_max - config.margin
-    y0, y1 = region.y_min + config.margin, region.y_max - config.margin
+    """Seeded target poses in the region, nearest first. The region is shrunk on each side by
+    the larger of `margin` and `margin_fraction` of its width (a slide executed in physics ends
+    within ~1–3 cm of its target: pads slip, servos lag), collapsing to its centre line."""
+    mx = max(config.margin, config.margin_fraction * (region.x_max - region.x_min))
+    my = max(config.margin, config.margin_fraction * (region.y_max - region.y_min))
+    x0, x1 = region.x_min + mx, region.x_max - mx
+    y0, y1 = region.y_min + my, region.y_max - my
     if x0 > x1:
         x0 = x1 = (region.x_min + region.x_max) / 2
     if y0 > y1:
@@ -70,9 +77,15 @@ def sample_targets(start: TablePose, region: RegionBounds, config: SlideConfig, 
     for _ in range(config.targets):
         turn = float(rng.uniform(-config.max_turn, config.max_turn))
         targets.append(TablePose(float(rng.uniform(x0, x1)), float(rng.uniform(y0, y1)), start.yaw + turn))
-    # the nearest point of the region, without turning, first: the shortest slide
-    nearest = TablePose(min(max(start.x, x0), x1), min(max(start.y, y0), y1), start.yaw)
-    targets.insert(0, nearest)
+    # the nearest point of the region, without turning, first: the shortest slide, aimed up to
+    # `slip_allowance` deeper into the region along the slide (slides in physics fall short)
+    near = np.array([min(max(start.x, x0), x1), min(max(start.y, y0), y1)])
+    along = near - np.array([start.x, start.y])
+    if np.linalg.norm(along) > 1e-9:
+        edge = config.edge_clearance
+        deeper = near + config.slip_allowance * along / np.linalg.norm(along)
+        near = np.clip(deeper, [region.x_min + edge, region.y_min + edge], [region.x_max - edge, region.y_max - edge])
+    targets.insert(0, TablePose(float(near[0]), float(near[1]), start.yaw))
     targets.sort(key=lambda t: math.hypot(t.x - start.x, t.y - start.y) + 0.1 * abs(t.yaw - start.yaw))
     return targets
 

@@ -31,7 +31,7 @@ MAX_TILT_RAD = math.radians(10.0)
 """An object tilted more than this is not lying on the table the way the planner assumes."""
 
 Nudge = Callable[[mujoco.MjData], None]
-"""Changes the simulation state after a slide, before re-planning (tests: move the object)."""
+"""Changes the simulation state after each slide, before re-planning (tests: move the object)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -64,11 +64,12 @@ def execute_closed_loop(scene: Scene, plan: Plan, planner: Planner, disturbance:
 
     def after_phase(record: PhaseRecord, data: mujoco.MjData, command: np.ndarray):
         nonlocal region
-        if record.kind != "retreat" or len(replans) >= max_replans:
+        if record.kind != "retreat":
             return None
         if nudge is not None:
             nudge(data)
-            mujoco.mj_forward(data.model if hasattr(data, "model") else scene.model, data)
+        if len(replans) >= max_replans:
+            return None
         pose = table_pose_of(data.qpos[scene.object_qpos])
         if pose is None:
             notes.append("after a slide the object is tilted: the rest of the plan goes on unchanged")
