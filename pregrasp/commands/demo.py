@@ -1,8 +1,9 @@
 """`pregrasp demo`: the main job — a CD lying mid-table, slid to the table edge, grasped, lifted.
 
 Plans the acquisition with the pre-grasp strategy (all four phases), writes the plan and an
-animation of the planned motion, then executes the plan in MuJoCo physics, judges it and films
-the execution.
+animation of the planned motion, then executes the plan in MuJoCo physics — closed loop by
+default: after the slide the object's actual pose is read and the rest re-planned (§6.5) —
+judges it and films the execution.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from pregrasp.commands.simulate import Film, verdict_text
 from pregrasp.errors import OutputPathError
 from pregrasp.knowledge.loader import load_database
 from pregrasp.planner import Planner
+from pregrasp.sim.closed_loop import execute_closed_loop
 from pregrasp.sim.render import view_of
 from pregrasp.sim.replay import frames
 from pregrasp.sim.run_plan import execute_plan
@@ -36,6 +38,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     parser.add_argument("--out-dir", default="demo_output", help="folder for the demo's files (default: demo_output)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--no-video", action="store_true", help="skip filming the physics execution (faster)")
+    parser.add_argument("--open-loop", action="store_true",
+                        help="execute the plan as planned (default: closed loop, re-planning after the slide as on the paper's humanoid, §6.5)")
     return parser
 
 
@@ -52,7 +56,8 @@ def run(args: argparse.Namespace) -> CommandResult:
     scene = scene_for(load_library_object("cd"), load_robot())
     scene.check_pose(DEMO_POSE)
     _log("planning (classify, adapt preshapes, slide, final grasp, arm motions) ...")
-    plan = Planner(scene, load_database()).plan(DEMO_POSE, "pregrasp", args.seed)
+    planner = Planner(scene, load_database())
+    plan = planner.plan(DEMO_POSE, "pregrasp", args.seed)
     out_dir.mkdir(parents=True, exist_ok=True)
     files = {"plan": str(plan.save(out_dir / "plan.json", force=True))}
     payload: dict = {"plan": plan.summary(), "files": files}
@@ -64,10 +69,17 @@ def run(args: argparse.Namespace) -> CommandResult:
         animation = out_dir / "planned.gif"
         write_frames(scene.model, (d for _, _, d in frames(scene, plan, fps=5.0)), view, animation, 5.0, width=480, height=360)
         files["planned_animation"] = str(animation)
-        _log("executing the plan in physics and judging it ...")
+        loop = "open loop" if args.open_loop else "closed loop: re-planning after the slide"
+        _log(f"executing the plan in physics ({loop}) and judging it ...")
         film = None if args.no_video else Film(scene)
-        _, verdict = execute_plan(scene, plan, disturbance=True, observer=film)
-        payload["physics"] = verdict.to_dict()
+        if args.open_loop:
+            _, verdict = execute_plan(scene, plan, disturbance=True, observer=film)
+            notes: tuple[str, ...] = ()
+        else:
+            result = execute_closed_loop(scene, plan, planner, disturbance=True, observer=film)
+            verdict, notes = result.verdict, result.notes
+        payload["physics"] = {**verdict.to_dict(), "closed_loop": not args.open_loop, "replanning": list(notes)}
+        lines += [f"closed loop: {n}" for n in notes]
         lines.append(verdict_text(verdict))
         if film is not None:
             _log("writing the video of the execution ...")
