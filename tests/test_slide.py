@@ -23,6 +23,10 @@ def test_tall_narrow_object_tips_when_pushed_across_but_slides_along():
     # turned by 90°, its long side lies along y
     turned = TablePose(0.7, -0.4, math.pi / 2)
     assert not planner.tips_over(turned, TablePose(0.7, -0.2, 0.0), push_height=0.06)
+    # turned by 15° from pulling straight across: a corner leads, but it pivots about its long
+    # edge: 0.4 * 0.06 * cos 15° = 0.0232 > 0.016 -> tips (the farthest corner's 0.045 m would say slides)
+    corner = TablePose(0.7, -0.4, math.radians(15))
+    assert planner.tips_over(corner, TablePose(0.7, -0.2, math.radians(15)), push_height=0.06)
 
 
 def test_flat_object_never_tips():

@@ -25,6 +25,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial import ConvexHull
 
 from pregrasp.knowledge.regions import RegionBounds
 from pregrasp.world.kinematics import Pose, SceneQuery, arm_ik
@@ -165,18 +166,22 @@ class SlidePlanner:
 
     def tips_over(self, start: TablePose, target: TablePose, push_height: float) -> bool:
         """Whether pushing the object toward `target` with force applied `push_height` above the
-        table tips it instead of sliding it: the table's friction μ m g at the base and the push at
-        height h make a moment μ m g h that the weight resists with m g b/2, b/2 being the object's
-        extent (its convex hull's support) from its centre along the push, behind which it would
-        pivot. It slides when μ h < b/2 (with a 20 % margin)."""
-        direction = np.array([target.x - start.x, target.y - start.y, 0.0])
+        table tips it instead of sliding it. The table's friction μ m g at the base and the push at
+        height h turn it about an edge e of its footprint (the convex hull of its horizontal
+        projection) with outward normal n_e ahead of the push d: moment μ m g h (d·n_e), resisted
+        by the weight with m g r_e, r_e being the edge's distance from the centre. It slides when
+        μ h (d·n_e) < r_e for every edge (with a 20 % margin): a narrow box pulled across its
+        width tips even when turned so that a corner leads."""
+        direction = np.array([target.x - start.x, target.y - start.y])
         norm = float(np.linalg.norm(direction))
         if norm < 1e-6:
             return False
         direction /= norm
-        hull = np.asarray(self.scene.object.mesh.convex_hull.vertices) @ yaw_rotation(start.yaw).T
-        lever = float(np.max(hull @ direction))  # the edge it would pivot about, ahead of the centre
-        return self.scene.object.friction * push_height > 0.8 * lever
+        footprint = (np.asarray(self.scene.object.mesh.convex_hull.vertices) @ yaw_rotation(start.yaw).T)[:, :2]
+        edges = ConvexHull(footprint).equations  # rows (n_x, n_y, c): n·p + c = 0, |n| = 1, outward
+        ahead = edges[:, :2] @ direction
+        leading = ahead > 1e-9
+        return bool(np.any(self.scene.object.friction * push_height * ahead[leading] > 0.8 * -edges[leading, 2]))
 
     def _slide(self, sides: Sequence[str], arm_q: dict[str, np.ndarray], hold: dict[str, Pose], start: TablePose, target: TablePose) -> SlidePlan:
         if self.tips_over(start, target, self._push_height):
