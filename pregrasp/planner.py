@@ -67,6 +67,7 @@ class PlannerConfig:
     retreat: float = 0.06  # m, palm back from the object after the slide
     slide_speed: float = 0.05  # m/s of the object during the slide
     squeeze: float = 0.2  # rad: grasp fingers commanded past contact along their closing direction so the servos grip
+    palm_press: float = 0.01  # m: with two hands, the palms are commanded this far into the object along their normals
     arm_speed: float = 0.5  # free and approach motions at this fraction of the joint velocity limits (the servos lag v × damping / kp and saturate)
     press: float = 0.2  # rad: slide fingers commanded past contact into the object so that they press while dragging
     adaptation_preshapes: int = 4  # adapted preshapes tried, best first
@@ -174,6 +175,7 @@ class Planner:
                                 else "no adapted preshape above the Q_p threshold")
                 break
             best_partial: tuple[float, SlidePlan, AdaptedPreshape] | None = None
+            detour: tuple[SlidePlan, AdaptedPreshape] | None = None  # a slide into a region without a fitting grasp
             tried_preshapes = set()
             for adapted in adaptation.adapted:
                 if adapted.name in tried_preshapes:
@@ -191,7 +193,13 @@ class Planner:
                     types = self.db.final_grasp_types(preshape, region_name)
                     if not any(self._fits(g, current) for g in types):
                         failures.append(f"{adapted.name}/{manipulation.name}: no grasp type of G_f fits the object")
-                        continue  # sliding there cannot end in a grasp
+                        if detour is None and restart < self.config.restarts:
+                            # sliding there cannot end in a grasp, but it can move the object to
+                            # where other preshapes and manipulations apply (§4.2)
+                            slide = self._timed("pregrasp", self._slide, adapted, current, bounds, rng)
+                            if slide.success:
+                                detour = (slide, adapted)
+                        continue
                     for attempt in range(self.config.other_targets + 1):
                         slide = self._timed("pregrasp", self._slide, adapted, current, bounds, rng)
                         if not slide.success:
@@ -218,7 +226,11 @@ class Planner:
                         q_m = manipulation_score(0.0, 0.0, False, ManipulationWeights(*self.db.rating.beta))
                         if best_partial is None or q_m > best_partial[0]:
                             best_partial = (q_m, slide, adapted)
-            # §4.2: no manipulation reached F — perform the best partial one and adapt again there
+            # §4.2: no manipulation reached F — perform the best partial one and adapt again there;
+            # with none, the detour (a complete slide into a region whose grasps do not fit)
+            if best_partial is None and detour is not None:
+                best_partial = (0.0, *detour)
+                failures.append(f"{detour[1].name}: slid to where other preshapes may apply, then adapted again")
             if best_partial is None or restart == self.config.restarts:
                 break
             reached = best_partial[1].reached
@@ -518,8 +530,11 @@ class _TrajectoryBuilder:
         return self.phases
 
     def close_and_lift(self, hands: Sequence[HandGrasp], object_pose: TablePose, height: float) -> None:
-        """From the hands at their grasp poses: close (squeezed past contact), hold, lift by `height`."""
+        """From the hands at their grasp poses: (two hands) press the palms toward each other,
+        close (squeezed past contact), hold, lift by `height`."""
         names = self._joints([h.side for h in hands])
+        if len(hands) > 1:
+            self._press_palms(hands, names, object_pose)
         closed = {k: v for h in hands for k, v in h.hand_q.items()}
         opened = {k: v for h in hands for k, v in h.open_hand_q.items()}
         self._straight("close hand", "close", names, _squeezed(self.robot, closed, self.p.config.squeeze, opened))
@@ -541,6 +556,22 @@ class _TrajectoryBuilder:
                 raise PlanningFailure(f"the {side} hand cannot retreat from the object after the slide")
             goal.update(self._ik_joint_values(side, result.q))
         self._straight("retreat", "retreat", names, goal)
+
+    def _press_palms(self, hands: Sequence[HandGrasp], names: Sequence[str], object_pose: TablePose) -> None:
+        """Move each palm `palm_press` m along its normal, into the object: with two hands the
+        palms squeeze the object between them (physics: finger servos alone press ~1–5 N per
+        digit, and the arms' soft distal joints give way ~7 mm, which drops a heavy box)."""
+        goal = {}
+        self._sync_query(object_pose)
+        for h in hands:
+            palm = self.query.palm_pose(h.side)
+            normal = -palm.rot[:, 1]  # palm frame y = −r, r the palm normal
+            target = Pose(palm.pos + self.p.config.palm_press * normal, palm.rot)
+            result = arm_ik(self.robot, h.side).solve(target, seed=self._vector(self.robot.ik_joints(h.side)), max_iterations=40)
+            if not result.success:
+                raise PlanningFailure(f"the {h.side} palm cannot press the object")
+            goal.update(self._ik_joint_values(h.side, result.q))
+        self._straight("press palms", "close", names, goal)
 
     def _wrist_locked_ik(self, side: str, q: np.ndarray):
         """The arm's IK solver with the wrist joints held at their values in `q` (physics: the
