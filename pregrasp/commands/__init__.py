@@ -17,6 +17,6 @@ class CommandResult:
 
 
 # Registration order is the order in `pregrasp --help`.
-from pregrasp.commands import adapt, classify, demo, objects, plan, render, scene, simulate, templates, version_info  # noqa: E402
+from pregrasp.commands import adapt, bench, classify, demo, objects, plan, render, scene, simulate, templates, version_info  # noqa: E402
 
-COMMAND_MODULES = [demo, objects, classify, templates, adapt, plan, render, simulate, scene, version_info]
+COMMAND_MODULES = [demo, objects, classify, templates, adapt, plan, render, simulate, scene, bench, version_info]
