@@ -166,8 +166,8 @@ def _find(rows: Sequence[Mapping[str, Any]], category: str, variant: str, strate
 def _ratio_entry(name: str, category: str, num: Mapping[str, Any] | None, den: Mapping[str, Any] | None,
                  paper_num: Mapping[str, Any] | None, paper_den: Mapping[str, Any] | None) -> dict[str, Any]:
     def ours(key: str, phase: str | None = None):
-        if num is None or den is None:
-            return None
+        if num is None or den is None or (phase == "pregrasp" and "direct" in (num["strategy"], den["strategy"])):
+            return None  # the direct planner has no pre-grasp phase
         return _ratio(num[key][phase], den[key][phase]) if phase else _ratio(num[key], den[key])
 
     def theirs(phase: str | None = None):

@@ -134,7 +134,7 @@ def machine_info(workers: int, ray: str | None) -> dict[str, Any]:
     from pregrasp import __version__
     from pregrasp.bench.runner import cpu_count
 
-    return {"cpus": cpu_count(), "runner": f"ray {ray}" if ray else "local", "workers": workers, "platform": platform.platform(terse=True),
+    return {"cpus": cpu_count(), "runner": f"ray {ray}" if ray else "local", "workers": workers, "platform": f"{platform.system()} {platform.machine()}",
             "python": platform.python_version(), "mujoco": mujoco.__version__, "pregrasp": __version__}
 
 
