@@ -1,6 +1,6 @@
 """`pregrasp bench` (issue #7): protocol, runners, resume, report, bad input.
 
-One small real run (Table 2, food_container and cd, 3 poses, both planners, physics) is made
+One small real run (Table 2, food_container and stapler, 3 poses, both planners, physics) is made
 once for the module and checked from several sides; the runner's fault handling is tested with
 the fake trial functions of `bench_fakes` (through the documented `trial_fn` hook), in seconds.
 """
@@ -36,7 +36,7 @@ from pregrasp.world.objects import library_spec, load_library_object
 from pregrasp.world.scene import scene_for
 
 ROOT = Path(__file__).resolve().parents[1]
-OBJECTS = "food_container,cd"
+OBJECTS = "food_container,stapler"  # the two fastest to plan and simulate
 POSES = 3
 SMALL = ["bench", "--table", "2", "--objects", OBJECTS, "--poses", str(POSES), "--workers", "2"]
 TIME_FIELDS = ("mean_s", "median_s", "physics_mean_s")
@@ -116,7 +116,7 @@ def test_small_run_report_counts_equal_the_jsonl(small_run):
         assert math.isclose(row["mean_s"]["total"], sum(totals) / len(totals))
         assert row["paper"] is not None and row["paper"]["out_of"] >= 36
     categories = {row["category"] for row in report["rows"]}
-    assert categories == {"flat", "heavy_box", "total"}
+    assert categories == {"light_box", "heavy_box", "total"}
     assert {r["name"] for r in report["ratios"]} == {"direct/pregrasp (categories)"}
 
 
@@ -125,11 +125,11 @@ def test_small_run_report_files_and_plots(small_run):
     stem = out.with_suffix("")
     assert json.loads(stem.with_suffix(".json").read_text())["rows"] == report["rows"]
     markdown = stem.with_suffix(".md").read_text()
-    assert "| O0 |" in markdown and "Direct grasp" in markdown and "paper" in markdown
+    assert "| O1 |" in markdown and "Direct grasp" in markdown and "paper" in markdown
     for suffix in ("_success.png", "_times.png"):
         png = out.with_name(out.stem + suffix)
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 5000
-    assert report["settings"]["command"].startswith("pregrasp bench --table 2 --objects food_container,cd --poses 3")
+    assert report["settings"]["command"].startswith("pregrasp bench --table 2 --objects food_container,stapler --poses 3")
     print(f"\nsmall bench run: {report['_seconds']:.0f} s")
 
 
@@ -329,6 +329,37 @@ def test_progress_lines_and_bar():
 
 # ------------------------------------------------------------------------------------------
 # bad input: one line, exit 2, nothing written
+
+
+@pytest.mark.parametrize("table, names", [
+    (4, {"single_class/categories (pregrasp)"}),
+    (5, {"direct/pregrasp (misclassified)", "misclassified/categories (pregrasp)", "misclassified/categories (direct)"}),
+])
+def test_tables_4_and_5_rows_and_ratios(table, names, tmp_path):
+    """Tables 4 and 5 through the command with the fake trial (the arms, the reference rows, the
+    paper's numbers beside ours and the ratios of §7.1/§7.2)."""
+    from pregrasp.cli import build_parser
+    from pregrasp.commands.bench import execute
+
+    out = tmp_path / f"t{table}.jsonl"
+    args = build_parser().parse_args(["bench", "--table", str(table), "--objects", "cd,stapler", "--poses", "2", "--workers", "1",
+                                      "--out", str(out)])
+    report = execute(args, trial_fn=bench_fakes.fake_trial).payload
+    arms = {(r["variant"], r["strategy"], r["reference"]) for r in report["rows"]}
+    assert arms == {(a.variant, a.strategy, a.reference) for a in TABLE_SPECS[table].arms}
+    assert {r["name"] for r in report["ratios"]} == names
+    assert len(lines_of(out)) == 2 * 2 * len(TABLE_SPECS[table].arms)
+    single = next(r for r in report["rows"] if r["category"] == "flat" and not r["reference"] and r["strategy"] == "pregrasp")
+    assert single["paper"]["successes"] == {4: 27, 5: 22}[table]
+    reference = next(r for r in report["rows"] if r["category"] == "flat" and r["reference"])
+    assert reference["paper"]["successes"] == 36  # Table 2's row beside our categories run
+    if table == 4:
+        assert all(json.loads(line)["settings"]["budget_s"] == (TABLE_SPECS[4].time_cap_s if json.loads(line)["variant"] == "single_class"
+                                                               else 120.0) for line in out.read_text().splitlines())
+        ratio = next(r for r in report["ratios"] if r["category"] == "total")
+        assert ratio["mean_s"]["grasp"]["paper"] == pytest.approx(((124.0 + 10.6) / 2) / ((2.0 + 15.2) / 2))
+    else:
+        assert single["assigned_category"] == "light_box"
 
 
 @pytest.mark.parametrize("argv, message", [
