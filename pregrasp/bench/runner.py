@@ -106,7 +106,10 @@ def _worker_main(conn: Connection, trial_fn_name: str, single_thread: bool) -> N
             break
         if message is None:
             break
-        conn.send(core.run(message))
+        try:
+            conn.send(core.run(message))
+        except (BrokenPipeError, OSError):  # the parent is gone
+            break
 
 
 @dataclass
@@ -162,12 +165,16 @@ class LocalRunner:
         slots = [self._start() for _ in range(min(self.workers, len(pending)))]
         try:
             while pending or any(s.spec is not None for s in slots):
-                for slot in slots:
+                for i, slot in enumerate(slots):
                     if slot.spec is None and pending:
-                        slot.spec = _next_spec(pending, slot.last_object)
-                        slot.last_object = slot.spec.object
-                        slot.started = time.perf_counter()
-                        slot.conn.send(slot.spec.to_dict())
+                        spec = _next_spec(pending, slot.last_object)
+                        try:
+                            slot.conn.send(spec.to_dict())
+                        except (BrokenPipeError, OSError):  # the idle worker died: replace it and send again
+                            self._stop(slot, kill=True)
+                            slots[i] = slot = self._start()
+                            slot.conn.send(spec.to_dict())
+                        slot.spec, slot.last_object, slot.started = spec, spec.object, time.perf_counter()
                 busy = [s for s in slots if s.spec is not None]
                 ready = wait([s.conn for s in busy], timeout=POLL_S)
                 for i, slot in enumerate(slots):

@@ -169,7 +169,12 @@ def execute(args: argparse.Namespace, trial_fn: Callable[..., dict[str, Any]] | 
           f"sampling poses ...", file=sys.stderr)
     specs = trial_specs(table, objects, args.poses, args.seed, args.budget, physics=not args.no_physics)
     progress = Progress(stream=sys.stderr)
-    outcome = run_bench(specs, outputs.results, resume=args.resume, runner=runner, progress=progress)
+    try:
+        outcome = run_bench(specs, outputs.results, resume=args.resume, runner=runner, progress=progress)
+    except KeyboardInterrupt:
+        print(f"\npregrasp bench: interrupted; the finished trials are in {outputs.results}: "
+              "run the same command with --resume to go on", file=sys.stderr)
+        return CommandResult(payload={"interrupted": True, "results": str(outputs.results)}, exit_code=130)
 
     from pregrasp.bench.plots import plot_success, plot_times
     from pregrasp.bench.report import build_report, report_markdown
