@@ -28,7 +28,7 @@ from pregrasp.bench.progress import Progress
 from pregrasp.bench.protocol import TABLE2_OBJECTS, PoseRegion, right_arm_reaches, sample_poses
 from pregrasp.bench.report import build_report
 from pregrasp.bench.results_file import ResultsFileError, ResultsWriter, read_results
-from pregrasp.bench.runner import LocalRunner, RayUnavailableError, import_ray, run_bench
+from pregrasp.bench.runner import LocalRunner, RayRunner, RayUnavailableError, import_ray, run_bench
 from pregrasp.bench.tables import TABLE_SPECS
 from pregrasp.bench.trials import TrialSpec, record_key, without_run_fields
 from pregrasp.cli import main
@@ -161,7 +161,7 @@ def test_resume_after_an_interruption_gives_the_same_report(small_run, tmp_path)
 
 def test_ray_runner_gives_the_same_lines(small_run, tmp_path, monkeypatch):
     """The same protocol on a local Ray instance (2 CPUs, started and stopped here) gives the
-    same JSONL lines as the local runner, everything but the timings."""
+    same JSONL lines as the local runner, everything but the timings; faults are recorded."""
     ray = pytest.importorskip("ray")
     out, _, _ = small_run
     monkeypatch.setenv("RAY_AUTH_MODE", "disabled")
@@ -172,6 +172,10 @@ def test_ray_runner_gives_the_same_lines(small_run, tmp_path, monkeypatch):
         ray_out = tmp_path / "ray.jsonl"
         code, _, err = run_cli([*SMALL, "--out", str(ray_out), "--ray", "auto", "--json"])
         assert code == 0, err
+        # the Ray runner records a trial that raises, hangs or kills its actor, and goes on
+        faults = run_bench(fake_specs(6), tmp_path / "faults.jsonl", resume=False,
+                           runner=RayRunner("auto", 2, bench_fakes.faulty_fake_trial, timeout=lambda s: 4.0))
+        assert [r["status"] for r in faults.records] == ["ok", "error", "timeout", "crash", "ok", "ok"]
     finally:
         ray.shutdown()
         shutil.rmtree(temp, ignore_errors=True)

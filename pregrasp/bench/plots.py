@@ -46,7 +46,7 @@ def plot_success(report: Mapping[str, Any], path: str | Path) -> Path:
     ax.set_ylabel("success (%)")
     ax.set_ylim(0, 105)
     ax.set_title(f"Table {report['table']}: planning success ({report['poses']} poses per object)")
-    ax.legend(fontsize=7, loc="upper right")
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.0, 1.0))
     fig.tight_layout()
     try:
         return _save(fig, Path(path))
@@ -75,10 +75,10 @@ def plot_times(report: Mapping[str, Any], path: str | Path) -> Path:
     handles = [plt.Rectangle((0, 0), 1, 1, color=c) for c in PHASE_COLOURS.values()]
     handles += [plt.Rectangle((0, 0), 1, 1, facecolor="white", edgecolor="black"),
                 plt.Rectangle((0, 0), 1, 1, facecolor="white", edgecolor="black", hatch="//")]
-    ax.legend(handles, ["pre-grasp", "grasp", "trajectory", "ours (left)", "paper (right)"], fontsize=7, loc="upper right")
+    ax.legend(handles, ["pre-grasp", "grasp", "trajectory", "ours (left)", "paper (right)"], fontsize=7, loc="upper left",
+              bbox_to_anchor=(1.0, 1.0))
     ax.set_xticks(range(len(rows)), [_row_label(r) for r in rows], fontsize=7)
     ax.set_ylabel("mean planning time (s)")
-    ax.set_yscale("symlog", linthresh=1.0)
     ax.set_title(f"Table {report['table']}: planning time per phase")
     fig.tight_layout()
     try:
