@@ -515,6 +515,10 @@ def _read_mesh(path: Path) -> trimesh.Trimesh:
         reason = "" if isinstance(error, ImportError) else f" ({_one_line(error)})"
         raise MeshError(f"mesh file '{path}' is not a valid {path.suffix[1:].upper()} file{reason}: "
                         "re-export it as STL, OBJ or PLY") from None
+    if path.suffix.lower() == ".stl" and isinstance(loaded, trimesh.Trimesh) and len(loaded.vertices) == 0:
+        # an STL holds only triangles: nothing read is a corrupt file (trimesh with charset_normalizer installed reads it so)
+        raise MeshError(f"mesh file '{path}' is not a valid {path.suffix[1:].upper()} file (nothing could be read from it): "
+                        "re-export it as STL, OBJ or PLY")
     if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:
         raise MeshError(f"mesh file '{path}' has no triangles: export a surface mesh with faces, not only points")
     vertices, faces = np.asarray(loaded.vertices, dtype=float), np.asarray(loaded.faces)
