@@ -179,8 +179,9 @@ def execute(args: argparse.Namespace, trial_fn: Callable[..., dict[str, Any]] | 
     from pregrasp.bench.plots import plot_success, plot_times
     from pregrasp.bench.report import build_report, report_markdown
 
-    notes = [f"planner budget (wall-clock safety net) {args.budget:g} s per plan; hard limit per trial "
-             f"{args.trial_timeout or default_trial_timeout(specs[0]):g} s (worker killed, trial recorded as a timeout)"]
+    limit = f"{args.trial_timeout:g} s" if args.trial_timeout else "2 x budget + 120 s"
+    notes = [f"planner budget (wall-clock safety net) {args.budget:g} s per plan; hard limit per trial {limit} "
+             "(worker killed, trial recorded as a timeout)"]
     if table.time_cap_s is not None:
         notes.append(f"§7.1 time cap: the paper stopped a single-class plan after 15 min; scaled by our/paper mean plan time "
                      f"({OUR_TABLE2_MEAN_PLAN_S:g} s / {PAPER_TABLE2_MEAN_PLAN_S:g} s) to {table.time_cap_s:g} s per plan")
