@@ -41,6 +41,7 @@ class TrialSpec:
     seed: int  # the run's seed: poses are sample_poses(scene, N, seed), the first N of one stream
     budget_s: float  # the planner's wall-clock safety net (PlannerConfig.time_budget_s)
     physics: bool = True  # execute found plans in physics (with the 10 x weight disturbance test)
+    closed_loop: bool = True  # re-plan after each slide from the object's actual pose (§6.5), else open loop
 
     @property
     def plan_seed(self) -> int:
@@ -53,7 +54,7 @@ class TrialSpec:
 
     def settings(self) -> dict[str, Any]:
         """Settings a finished trial must share with a resumed run to be reused."""
-        return {"budget_s": self.budget_s, "physics": self.physics}
+        return {"budget_s": self.budget_s, "physics": self.physics, "closed_loop": self.closed_loop}
 
     def to_dict(self) -> dict[str, Any]:
         data = asdict(self)
@@ -64,7 +65,7 @@ class TrialSpec:
     def from_dict(data: Mapping[str, Any]) -> TrialSpec:
         return TrialSpec(int(data["table"]), str(data["variant"]), str(data["strategy"]), str(data["object"]),
                          int(data["pose_index"]), tuple(float(v) for v in data["pose"]),  # type: ignore[arg-type]
-                         int(data["seed"]), float(data["budget_s"]), bool(data["physics"]))
+                         int(data["seed"]), float(data["budget_s"]), bool(data["physics"]), bool(data.get("closed_loop", True)))
 
 
 def trial_key(variant: str, strategy: str, obj: str, pose_index: int, seed: int) -> tuple[str, str, str, int, int]:
@@ -183,14 +184,22 @@ def run_trial(spec: TrialSpec, context: TrialContext) -> dict[str, Any]:
         "physics_time_s": None,
     }
     if plan.success and spec.physics:
+        from pregrasp.sim.closed_loop import execute_closed_loop
         from pregrasp.sim.run_plan import execute_plan
 
         t0 = time.perf_counter()
-        _, verdict = execute_plan(context.scene(spec.object), plan, disturbance=True)
+        scene = context.scene(spec.object)
+        notes: tuple[str, ...] = ()
+        if spec.closed_loop:
+            result = execute_closed_loop(scene, plan, planner, disturbance=True)
+            verdict, notes = result.verdict, result.notes
+        else:
+            _, verdict = execute_plan(scene, plan, disturbance=True)
         record["physics_time_s"] = time.perf_counter() - t0
         v = verdict.to_dict()
-        record["physics"] = _finite({k: v[k] for k in ("success", "slide_ok", "slide_slip_mm", "lifted", "held", "lift_height_m",
-                                                       "hold_drop_m", "disturbance_ok", "reasons")})
+        record["physics"] = _finite({**{k: v[k] for k in ("success", "slide_ok", "slide_slip_mm", "lifted", "held", "lift_height_m",
+                                                          "hold_drop_m", "disturbance_ok", "reasons")},
+                                     "closed_loop": spec.closed_loop, "replanning": list(notes)})
         if not verdict.success:
             record["failure"] = "physics: " + ("; ".join(verdict.reasons) or "not lifted and held")
     record["trial_time_s"] = time.perf_counter() - started
