@@ -72,9 +72,9 @@ class PlannerConfig:
     press: float = 0.2  # rad: slide fingers commanded past contact into the object so that they press while dragging
     adaptation_preshapes: int = 4  # adapted preshapes tried, best first
     physics_check: bool = True  # a stable grasp must also close, squeeze and lift the object in physics
-    physics_checks: int = 12  # grasps checked in physics per plan at most (a count: repeatable)
-    physics_lift: float = 0.05  # m the check lifts; it passes when the object rose `physics_rise` of it
-    physics_rise: float = 0.8
+    physics_checks: int = 8  # grasps checked in physics per plan at most (a count: repeatable)
+    physics_rise: float = 0.8  # the check passes when the object rose this fraction of `lift_height` and stayed up
+    physics_hold_s: float = 0.5  # s the check holds the object after the lift
 
 
 class PlanningFailure(Exception):
@@ -308,9 +308,9 @@ class Planner:
 
     def _physics_check(self, hands: Sequence[HandGrasp], object_pose: TablePose) -> str | None:
         """Close, squeeze and lift a kinematically stable grasp in physics (`pregrasp.sim`, the
-        judge's contact model): the hands start at their grasp poses with the fingers open and
-        the object at rest at `object_pose`; the phases are the plan's own (`close_and_lift`)
-        with a lift of `physics_lift`. Fails when the object rose less than `physics_rise` of it
+        judge's contact model): the hands start at their approach poses with the fingers open and
+        the object at rest at `object_pose`; the phases are the plan's own (approach, dwell,
+        `close_and_lift`, the whole lift) and a hold of `physics_hold_s`. Fails when the object rose less than `physics_rise` of it
         (the kinematic test assumes rigid contacts at the planned points; in physics the pads
         squeeze, roll and slip). Returns the reason it failed, or None."""
         cfg = self.config
@@ -329,17 +329,21 @@ class Planner:
         self.stats["physics_checks"] = self.physics_checks_used
         builder = _TrajectoryBuilder(self, 0)
         for h in hands:
-            builder.state.update(builder._ik_joint_values(h.side, h.arm_q))
+            builder.state.update(builder._ik_joint_values(h.side, h.approach_arm_q))
             builder.state.update(h.open_hand_q)
         initial = np.array([builder.state[n] for n in self._names])
+        names = builder._joints([h.side for h in hands])
         try:
-            builder.close_and_lift(hands, object_pose, cfg.physics_lift)
+            # the plan's own last phases: from the approach pose in to the grasp, close, lift
+            builder._straight("grasp approach", "grasp", names, {k: v for h in hands for k, v in builder._ik_joint_values(h.side, h.arm_q).items()})
+            builder._dwell("arrive at grasp", "grasp", names)
+            builder.close_and_lift(hands, object_pose, cfg.lift_height)
         except PlanningFailure:
             return "cannot lift (IK)"
         phases = [Phase(p.name, p.kind, p.trajectory, hands[0].side) for p in builder.phases]
-        record = execute(self.scene, phases, initial, object_pose, settle_s=0.02, hold_s=0.2, disturbance=None)
+        record = execute(self.scene, phases, initial, object_pose, settle_s=0.02, hold_s=cfg.physics_hold_s, disturbance=None)
         rise = float(record.hold.object_final[2] - record.rest_pose[2])
-        if rise < cfg.physics_rise * cfg.physics_lift:
+        if rise < cfg.physics_rise * cfg.lift_height:
             return "not lifted in physics"
         return None
 
