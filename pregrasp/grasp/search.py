@@ -9,7 +9,8 @@ natural first: fingers pointing away from the shoulder. For each candidate:
 
 1. the arm IK must reach the palm pose and the approach pose `clearance` back along the palm
    normal, with the arm, palm and (at the approach) the whole hand free of collisions;
-2. the fingers start from an opened copy of c_g (flexion scaled by `open_fraction`) and close
+2. the fingers start from the template's open configuration (default: a copy of c_g with the
+   flexion scaled by `open_fraction`) and close
    along the template's direction until they touch (`pregrasp.grasp.closing`);
 3. the grasp is stable when the Ferrari–Canny epsilon of the contacts (real finger and object
    geometry, `pregrasp.grasp.contacts`) exceeds `min_epsilon` and the contact forces can carry
@@ -24,7 +25,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -53,6 +54,8 @@ class GraspTemplate:
     configurations: Mapping[str, Mapping[str, float]]  # hand -> hand-local joint values c_g
     approach: Mapping[str, str]  # hand -> object side ("top", "near", ..., "lateral")
     hand_friction: float = 1.0
+    # hand -> the configuration the fingers open to before closing (default: c_g scaled open)
+    open_configurations: Mapping[str, Mapping[str, float]] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -62,6 +65,7 @@ class GraspSearchConfig:
     clearance: float = 0.06
     open_fraction: float = 0.3
     inward: tuple[float, ...] = (0.1, 0.5)  # grasp centre this fraction of the depth inside the approached side
+    thumb_inset: tuple[float, ...] = (0.015, 0.01)  # m: near/far side: the thumb tip this far in from the rim, under the overhang
     tilts_deg: tuple[float, ...] = (0.0, 45.0, 90.0, -45.0, -90.0)
     curled: float = 1.2  # rad of J2 flexion: a finger curled this far takes no part in the grasp
     turns: int = 8
@@ -167,7 +171,7 @@ class GraspSearch:
             centre = 0.5 * (tips["th"] + fingers) if "th" in tips else fingers
             axis = fingers - tips["th"] if "th" in tips else np.zeros(3)
             norm = float(np.linalg.norm(axis))
-            self._centres[key] = (centre, axis / norm if norm > 1e-6 else np.zeros(3))
+            self._centres[key] = (centre, axis / norm if norm > 1e-6 else np.zeros(3), tips.get("th", centre))
             self.query.set_configuration(saved)
         return self._centres[key][0]
 
@@ -176,6 +180,11 @@ class GraspSearch:
         a thumb): the line along which the template squeezes."""
         self.grasp_centre(side, template)
         return self._centres[(side, template.name)][1]
+
+    def thumb_tip(self, side: str, template: GraspTemplate) -> np.ndarray:
+        """The thumb tip of the closed template in the palm frame (the grasp centre without a thumb)."""
+        self.grasp_centre(side, template)
+        return self._centres[(side, template.name)][2]
 
     def _squeeze_axis(self, approach: str, object_pose: TablePose) -> np.ndarray | None:
         """The object extent the grasp spans (the one `Planner._fits` compares with the aperture),
@@ -207,6 +216,8 @@ class GraspSearch:
         grasp_centre = self.grasp_centre(side, template)
         closing = self.closing_axis(side, template)
         squeeze = self._squeeze_axis(approach, object_pose)
+        edge = approach in ("near", "far")  # the squeeze is vertical, across an overhang
+        thumb_tip = self.thumb_tip(side, template)
         grid = cfg.grid * density
         turns = cfg.turns * density
         down = np.array([0.0, 0.0, -1.0])
@@ -234,13 +245,22 @@ class GraspSearch:
                     natural = float(np.dot(w, reach_dir)) + 0.3 * float(-w[2]) + (0.5 * float(np.dot(w, -n)) if side_face else 0.0)
                     if squeeze is not None:
                         # thumb and fingers close across the extent the grasp spans (a pinch of a
-                        # disc's edge: thumb below, fingers above, not both on its rim)
-                        natural += cfg.opposition_weight * abs(float(np.dot(palm_rot @ closing, squeeze)))
-                    for inward in cfg.inward:
+                        # disc's edge: thumb below, fingers above, not both on its rim); from the
+                        # near or far side, fingers above the thumb first (the thumb reaches under
+                        # the overhang)
+                        along = float(np.dot(palm_rot @ closing, squeeze))
+                        natural += cfg.opposition_weight * (along if edge else abs(along))
+                    for inward in (cfg.thumb_inset if edge else cfg.inward):
                         for o1 in offsets:
                             for o2 in offsets:
                                 target = centre + depth * (1.0 - 2.0 * inward) * n + o1 * span1 * e1 + o2 * span2 * e2
                                 palm = target - palm_rot @ grasp_centre
+                                if edge:
+                                    # the thumb tip, not the grasp centre, `inward` m in from the rim
+                                    thumb = palm + palm_rot @ thumb_tip
+                                    palm = palm + (depth - inward - float(np.dot(thumb - centre, n))) * n
+                                    if not self._beyond_table_edge(palm + palm_rot @ thumb_tip):
+                                        continue  # no overhang to reach under there
                                 if palm[2] < self.scene.table.top_z + 0.01 and not self._beyond_table_edge(palm):
                                     continue  # the palm would be inside the table
                                 poses.append((-natural + 0.01 * (abs(o1) + abs(o2)) + 0.02 * inward, Pose(palm, palm_rot)))
@@ -255,6 +275,11 @@ class GraspSearch:
         closed = {j: 0.0 for j in self.robot.finger_joints(side)}
         for local, value in template.configurations[side].items():
             closed[self.robot.hand_joint(side, local)] = float(value)
+        if side in template.open_configurations:  # the template's own open hand
+            opened = dict.fromkeys(closed, 0.0)
+            for local, value in template.open_configurations[side].items():
+                opened[self.robot.hand_joint(side, local)] = float(value)
+            return opened, closed
         opened = {}
         for joint, value in closed.items():
             local = self.robot.hand_local_name(side, joint)
@@ -407,4 +432,5 @@ def template_from_grasp_type(grasp_type: GraspType, hand_friction: float = 1.0) 
         configurations={hand: dict(values) for hand, values in grasp_type.configurations.items()},
         approach=dict(grasp_type.approach),
         hand_friction=hand_friction,
+        open_configurations={hand: dict(values) for hand, values in grasp_type.open_configurations.items()},
     )

@@ -389,7 +389,7 @@ class _Reader:
         table = self.walk.entries(data, "grasp_types")
         for name, raw in (table or {}).items():
             path = f"grasp_types.{name}"
-            t = self.walk.table(raw, path, ("description", "hands", "approach", "regions", "aperture", "source", "configuration"))
+            t = self.walk.table(raw, path, ("description", "hands", "approach", "regions", "aperture", "source", "configuration"), ("open",))
             if t is None:
                 continue
             desc = self.walk.string(t.get("description"), f"{path}.description") if "description" in t else None
@@ -401,24 +401,9 @@ class _Reader:
                 self.walk.fault(f"{path}.hands", f"{hands!r} needs the {' and '.join(missing_hands)} hand, which the robot does not have "
                                 f"(hands: {', '.join(self.available) or 'none'}); no hand can perform this grasp")
                 hands = None
-            configs: dict[str, Mapping[str, float]] | None = None
-            if "configuration" in t and hands:
-                ct = self.walk.table(t["configuration"], f"{path}.configuration", used, tuple(h for h in HANDS if h not in used))
-                if ct is not None:
-                    configs = {}
-                    for h in HANDS:
-                        if h in ct and h not in used:
-                            self.walk.fault(f"{path}.configuration.{h}", f"given, but hands = {hands!r} does not use the {h} hand")
-                            configs = None
-                    for h in used:
-                        if h in ct and configs is not None:
-                            c = self.hand.configuration(self.walk, ct[h], f"{path}.configuration.{h}")
-                            if c is None:
-                                configs = None
-                            else:
-                                configs[h] = MappingProxyType(c)
-                    if configs is not None and set(configs) != set(used):
-                        configs = None
+            configs = self.hand_configurations(t["configuration"], f"{path}.configuration", hands) if "configuration" in t and hands else None
+            # the optional open configuration the fingers start from before closing (default: c scaled open)
+            opened = self.hand_configurations(t["open"], f"{path}.open", hands) if "open" in t and hands else {}
             approach = None
             if "approach" in t and hands:
                 at = self.walk.table(t["approach"], f"{path}.approach", used)
@@ -433,11 +418,34 @@ class _Reader:
             if aperture is not None and not 0.0 < aperture[0] < aperture[1]:
                 self.walk.fault(f"{path}.aperture", f"[{aperture[0]:g}, {aperture[1]:g}] must satisfy 0 < min < max (m)")
                 aperture = None
-            if None in (desc, source, hands, configs, approach, valid, aperture):
+            if None in (desc, source, hands, configs, opened, approach, valid, aperture):
                 continue
             out[name] = GraspType(name=name, description=desc, hands=hands, configurations=MappingProxyType(configs),
-                                  approach=approach, regions=valid, aperture=aperture, source=source)
+                                  approach=approach, regions=valid, aperture=aperture, source=source,
+                                  open_configurations=MappingProxyType(opened))
         return out
+
+    def hand_configurations(self, raw: Any, path: str, hands: str) -> dict[str, Mapping[str, float]] | None:
+        """A per-hand table of hand configurations (`<path>.<hand>`), one for every hand of `hands`."""
+        used = HAND_SETS[hands]
+        ct = self.walk.table(raw, path, used, tuple(h for h in HANDS if h not in used))
+        if ct is None:
+            return None
+        configs: dict[str, Mapping[str, float]] | None = {}
+        for h in HANDS:
+            if h in ct and h not in used:
+                self.walk.fault(f"{path}.{h}", f"given, but hands = {hands!r} does not use the {h} hand")
+                configs = None
+        for h in used:
+            if h in ct and configs is not None:
+                c = self.hand.configuration(self.walk, ct[h], f"{path}.{h}")
+                if c is None:
+                    configs = None
+                else:
+                    configs[h] = MappingProxyType(c)
+        if configs is not None and set(configs) != set(used):
+            return None
+        return configs
 
     def preshape(self, raw: Any, path: str, category: str, examples: tuple[str, ...] | None,
                  grasps: Mapping[str, GraspType], manipulations: Mapping[str, Manipulation],

@@ -176,6 +176,9 @@ class GraspType:
     regions: tuple[str, ...]
     aperture: tuple[float, float]
     source: str
+    # hand -> the configuration the fingers open to before closing; hands not given open c by
+    # the search's open fraction
+    open_configurations: Mapping[str, Mapping[str, float]] = field(default_factory=dict)
 
     @property
     def hand_names(self) -> tuple[str, ...]:
