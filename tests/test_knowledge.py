@@ -402,3 +402,20 @@ def test_example_boxes_match_the_object_library(db):
     for p in db.preshapes.values():
         extents = load_library_object(p.example_object).extents
         assert np.allclose(extents, p.pose.d, atol=1.5e-3), (p.name, extents, p.pose.d)
+
+
+def test_grasp_type_open_configuration_is_validated_and_used(data):
+    from pregrasp.grasp.search import template_from_grasp_type
+
+    data["grasp_types"]["tripod"]["open"] = {"right": {"THJ2": 0.5}}
+    data["grasp_types"]["top_grasp"]["open"] = {"right": {}, "left": {"FFJ2": 0.1}}
+    p = problems_of(data)
+    assert has(p, "grasp_types.tripod.open.right.THJ2", "THJ2 = 0.5 rad is outside the hand's range [-0.209, 0.209]")
+    assert has(p, "grasp_types.top_grasp.open.left", "given, but hands = 'right' does not use the left hand")
+    del data["grasp_types"]["top_grasp"]["open"]
+    data["grasp_types"]["tripod"]["open"] = {"right": {"FFJ2": 0.1, "THJ4": 0.9}}
+    db = parse_database(data, source="templates.toml")
+    opened = db.grasp_types["tripod"].open_configurations["right"]
+    assert opened["FFJ2"] == 0.1 and opened["THJ4"] == 0.9 and opened["MFJ2"] == 0.0  # omitted joints are 0, as in c
+    assert template_from_grasp_type(db.grasp_types["tripod"]).open_configurations["right"]["FFJ2"] == 0.1
+    assert not template_from_grasp_type(db.grasp_types["top_grasp"]).open_configurations  # default: c scaled open
