@@ -65,7 +65,7 @@ class GraspSearchConfig:
     clearance: float = 0.06
     open_fraction: float = 0.3
     inward: tuple[float, ...] = (0.1, 0.5)  # grasp centre this fraction of the depth inside the approached side
-    thumb_inset: tuple[float, ...] = (0.015, 0.01)  # m: near/far side: the thumb tip this far in from the rim, under the overhang
+    thumb_inset: tuple[float, ...] = (0.015, 0.01)  # m: near/far side: the digits below the plate (thumb or fingers) this far in from the rim
     tilts_deg: tuple[float, ...] = (0.0, 45.0, 90.0, -45.0, -90.0)
     curled: float = 1.2  # rad of J2 flexion: a finger curled this far takes no part in the grasp
     turns: int = 8
@@ -245,21 +245,22 @@ class GraspSearch:
                     natural = float(np.dot(w, reach_dir)) + 0.3 * float(-w[2]) + (0.5 * float(np.dot(w, -n)) if side_face else 0.0)
                     if squeeze is not None:
                         # thumb and fingers close across the extent the grasp spans (a pinch of a
-                        # disc's edge: thumb below, fingers above, not both on its rim); from the
-                        # near or far side, fingers above the thumb first (the thumb reaches under
-                        # the overhang)
+                        # disc's edge: one below, the other above, not both on its rim)
                         along = float(np.dot(palm_rot @ closing, squeeze))
-                        natural += cfg.opposition_weight * (along if edge else abs(along))
+                        natural += cfg.opposition_weight * abs(along)
+                    # at an edge, the digits below the plate (the thumb when the fingers close
+                    # down onto it, else the fingers) reach under the overhang
+                    under = thumb_tip if squeeze is None or along >= 0.0 else 2.0 * grasp_centre - thumb_tip
                     for inward in (cfg.thumb_inset if edge else cfg.inward):
                         for o1 in offsets:
                             for o2 in offsets:
                                 target = centre + depth * (1.0 - 2.0 * inward) * n + o1 * span1 * e1 + o2 * span2 * e2
                                 palm = target - palm_rot @ grasp_centre
                                 if edge:
-                                    # the thumb tip, not the grasp centre, `inward` m in from the rim
-                                    thumb = palm + palm_rot @ thumb_tip
-                                    palm = palm + (depth - inward - float(np.dot(thumb - centre, n))) * n
-                                    if not self._beyond_table_edge(palm + palm_rot @ thumb_tip):
+                                    # the digits below, not the grasp centre, `inward` m in from the rim
+                                    below = palm + palm_rot @ under
+                                    palm = palm + (depth - inward - float(np.dot(below - centre, n))) * n
+                                    if not self._beyond_table_edge(palm + palm_rot @ under):
                                         continue  # no overhang to reach under there
                                 if palm[2] < self.scene.table.top_z + 0.01 and not self._beyond_table_edge(palm):
                                     continue  # the palm would be inside the table
