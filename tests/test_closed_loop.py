@@ -14,15 +14,15 @@ from pregrasp.sim.closed_loop import execute_closed_loop, table_pose_of
 from pregrasp.world.objects import load_library_object
 from pregrasp.world.scene import TablePose, scene_for
 
-BOX_START = TablePose(0.405, 0.036, 0.26)  # a §6.1 pose of the food container: slid to the box edge, then grasped
-NUDGE_Y = -0.04  # m, along the edge band: the object stays in F but not where the grasp was planned
+TIN_START = TablePose(0.682, -0.676, -2.884)  # a §6.1 pose of the cookie tin: slid toward the body, grasped with two hands
+NUDGE_Y = 0.04  # m: after each slide the tin is moved 4 cm to the robot's left, away from where the plan put it
 
 
 @pytest.fixture(scope="module")
-def box():
-    scene = scene_for(load_library_object("food_container"))
+def tin():
+    scene = scene_for(load_library_object("cookie_tin"))
     planner = Planner(scene, load_database())
-    plan = planner.plan(BOX_START, "pregrasp", seed=0)
+    plan = planner.plan(TIN_START, "pregrasp", seed=0)
     assert plan.success and plan.slid, plan.failure
     return scene, planner, plan
 
@@ -44,16 +44,13 @@ def test_table_pose_of_reads_position_and_yaw_and_refuses_tilted_objects():
     assert table_pose_of(tilted) is None
 
 
-def test_closed_loop_recovers_when_the_object_is_nudged_after_the_slide(box):
-    scene, planner, plan = box
-    # open loop with a do-nothing re-planner that only nudges: the grasp closes where the object was
-    from pregrasp.sim.closed_loop import execute_closed_loop as run
+def test_closed_loop_recovers_when_the_object_is_nudged_after_the_slide(tin):
+    scene, planner, plan = tin
+    closed = execute_closed_loop(scene, plan, planner, disturbance=False, nudge=_nudge(scene))
+    assert closed.replans and all(p.success for p in closed.replans), closed.notes
+    assert all(note.startswith("re-planned from") for note in closed.notes)
+    assert closed.verdict.success, closed.verdict.reasons
 
-    closed = run(scene, plan, planner, disturbance=False, nudge=_nudge(scene))
-    assert len(closed.replans) >= 1 and closed.replans[0].success, closed.notes
-    assert closed.replans[0].start_pose.y == pytest.approx(plan.final_pose.y + NUDGE_Y, abs=0.02)
-    assert closed.verdict.lifted and closed.verdict.held, closed.verdict.reasons
-
-    open_loop = run(scene, plan, planner, disturbance=False, nudge=_nudge(scene), max_replans=0)
+    open_loop = execute_closed_loop(scene, plan, planner, disturbance=False, nudge=_nudge(scene), max_replans=0)
     assert open_loop.replans == ()
     assert not open_loop.verdict.success

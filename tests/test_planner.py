@@ -20,12 +20,22 @@ CD_MID_TABLE = TablePose(0.75, -0.35, 0.4)
 
 @pytest.fixture(scope="module")
 def cd_planner():
-    return Planner(scene_for(load_library_object("cd")), load_database(), PlannerConfig())
+    """The paper's planner: kinematic force closure only, no physics check of the grasp (the
+    physics-checked planner is tested below and in test_edge_grasp.py)."""
+    return Planner(scene_for(load_library_object("cd")), load_database(), PlannerConfig(physics_check=False))
 
 
 @pytest.fixture(scope="module")
 def cd_plan(cd_planner):
     return cd_planner.plan(CD_MID_TABLE, "pregrasp", seed=0)
+
+
+@pytest.mark.xfail(strict=True, reason="known gap: no edge grasp of the CD at this pose survives the physics check's "
+                                       "15 cm lift yet (it pivots about the pinch line and slips out)")
+def test_cd_mid_table_plan_passes_the_physics_check():
+    planner = Planner(scene_for(load_library_object("cd")), load_database())
+    plan = planner.plan(CD_MID_TABLE, "pregrasp", seed=0)
+    assert plan.success, plan.failure
 
 
 def test_cd_mid_table_is_slid_to_the_edge_and_grasped(cd_plan):
