@@ -131,7 +131,10 @@ class Planner:
 
     # ------------------------------------------------------------------------------------------
     def _budget_left(self, started: float) -> float:
-        return self.config.time_budget_s - (time.perf_counter() - started)
+        left = self.config.time_budget_s - (time.perf_counter() - started)
+        if left <= 0:
+            self.stats["budget_cut"] = True  # the wall-clock safety net ended the search: not repeatable
+        return left
 
     def _timed(self, key: str, fn, *args, **kwargs):
         t0 = time.perf_counter()
