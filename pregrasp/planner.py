@@ -55,7 +55,7 @@ class PlannerConfig:
     # Budgets are counts, so that the same inputs and seed give the same plan on any machine;
     # the wall-clock limits are safety nets only (a plan cut by them is not repeatable).
     grasp_candidates: int = 600  # one grasp type's search (the paper's direct planner capped each at 20 s)
-    plan_grasp_candidates: int = 3000  # all grasp searches of one plan together
+    plan_grasp_candidates: int = 1200  # all grasp searches of one plan together (found plans used at most ~500 in the small Table 2 run)
     direct_grasp_types: int = 12  # the direct baseline tries this many grasp types at most
     motion_checks: int = 40_000  # collision checks of one RRT-Connect query
     time_budget_s: float = 120.0  # safety net for the whole plan
