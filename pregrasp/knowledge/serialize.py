@@ -36,9 +36,12 @@ def _manipulation(m: Manipulation) -> dict[str, Any]:
 
 
 def _grasp(g: GraspType) -> dict[str, Any]:
-    return {"description": g.description, "source": g.source, "hands": g.hands, "approach": dict(g.approach),
-            "regions": list(g.regions), "aperture": list(g.aperture),
-            "configuration": {h: dict(c) for h, c in g.configurations.items()}}
+    out: dict[str, Any] = {"description": g.description, "source": g.source, "hands": g.hands, "approach": dict(g.approach),
+                           "regions": list(g.regions), "aperture": list(g.aperture),
+                           "configuration": {h: dict(c) for h, c in g.configurations.items()}}
+    if g.open_configurations:
+        out["open"] = {h: dict(c) for h, c in g.open_configurations.items()}
+    return out
 
 
 def _preshape(p: Preshape) -> dict[str, Any]:
