@@ -3,9 +3,11 @@
 A grasp template gives, per hand, a hand configuration c_g and the object side the hand comes
 from. Candidate palm poses put the template's *grasp centre* (where its thumb and fingers meet,
 by forward kinematics of c_g) at points of the object near that side — on a grid over the side,
-at fractions of the depth inside it — with hand orientations sampled around it (the palm normal
-tilted from facing the side toward facing down or up, and turned about itself), the most
-natural first: fingers pointing away from the shoulder. For each candidate:
+at fractions of the depth inside it; at an edge (near or far side), with the digits that end
+below the plate at shares of the object's overhang beyond the table edge in from its rim — with
+hand orientations sampled around it (the palm normal tilted from facing the side toward facing
+down or up, and turned about itself), the most natural first: fingers pointing away from the
+shoulder. For each candidate:
 
 1. the arm IK must reach the palm pose and the approach pose `clearance` back along the palm
    normal, with the arm, palm and (at the approach) the whole hand free of collisions;
@@ -65,7 +67,12 @@ class GraspSearchConfig:
     clearance: float = 0.06
     open_fraction: float = 0.3
     inward: tuple[float, ...] = (0.1, 0.5)  # grasp centre this fraction of the depth inside the approached side
-    thumb_inset: tuple[float, ...] = (0.015, 0.01)  # m: near/far side: the digits below the plate (thumb or fingers) this far in from the rim
+    # near/far side: the digits below the plate (thumb or fingers) reach this share of the object's
+    # overhang beyond the table edge in from its rim, the deepest first
+    edge_reach: tuple[float, ...] = (0.4, 0.25)
+    edge_turns: int = 16  # turns about the palm normal at an edge (it samples no vertical offsets: a plate is thin)
+    edge_clearance: float = 0.006  # m: the digits below stay this far beyond the table edge
+    edge_depth_weight: float = 0.1  # ordering: weight of the reach share against the orientation's naturalness
     tilts_deg: tuple[float, ...] = (0.0, 45.0, 90.0, -45.0, -90.0)
     curled: float = 1.2  # rad of J2 flexion: a finger curled this far takes no part in the grasp
     turns: int = 8
@@ -100,6 +107,27 @@ class GraspResult:
     candidates: int
     reason: str
     elapsed_s: float
+
+
+class _RimProfile:
+    """A convex outline's extent along a direction n at each lateral position s along e (both
+    horizontal unit vectors): the farthest point of the outline along n on the line at s."""
+
+    def __init__(self, points: np.ndarray, n: np.ndarray, e: np.ndarray):
+        along, lateral = points @ n, points @ e
+        i, j = np.triu_indices(len(points), 1)  # every chord of a convex set lies inside it
+        keep = np.abs(lateral[i] - lateral[j]) > 1e-9
+        self._a, self._b = (along[i[keep]], lateral[i[keep]]), (along[j[keep]], lateral[j[keep]])
+        self._vertices = (along, lateral)
+        self.lateral_min, self.lateral_max = float(lateral.min()), float(lateral.max())
+
+    def __call__(self, s: float) -> float:
+        (a0, l0), (a1, l1) = self._a, self._b
+        t = (s - l0) / (l1 - l0)
+        inside = (t >= 0.0) & (t <= 1.0)
+        best = float(np.max(a0[inside] + t[inside] * (a1[inside] - a0[inside]))) if inside.any() else -math.inf
+        at = np.abs(self._vertices[1] - s) <= 1e-9
+        return max(best, float(self._vertices[0][at].max())) if at.any() else best
 
 
 def _orthonormal(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -219,7 +247,7 @@ class GraspSearch:
         edge = approach in ("near", "far")  # the squeeze is vertical, across an overhang
         thumb_tip = self.thumb_tip(side, template)
         grid = cfg.grid * density
-        turns = cfg.turns * density
+        turns = (cfg.edge_turns if edge else cfg.turns) * density
         down = np.array([0.0, 0.0, -1.0])
         poses: list[tuple[float, Pose]] = []
         hull = np.asarray(obj.mesh.convex_hull.vertices) @ rot.T  # object points about the centre, world axes
@@ -231,6 +259,13 @@ class GraspSearch:
             span1 = float(np.max(np.abs(hull @ e1)))
             span2 = float(np.max(np.abs(hull @ e2)))
             offsets = np.linspace(-0.5, 0.5, grid) if grid > 1 else np.zeros(1)
+            if edge:
+                # a plate's thickness leaves nothing to sample vertically (e1 is vertical for a
+                # horizontal n): lateral positions (along e2) span the part of the rim that overhangs
+                rim = _RimProfile(hull[:, :2], n[:2], e2[:2])
+                lo, hi = self._overhang_interval(rim, centre, n, e2)
+                if hi < lo:
+                    continue  # nothing overhangs far enough to reach under
             side_face = abs(n[2]) < 0.5
             for tilt in (cfg.tilts_deg if side_face else (0.0,)):
                 t = math.radians(tilt)
@@ -251,17 +286,19 @@ class GraspSearch:
                     # at an edge, the digits below the plate (the thumb when the fingers close
                     # down onto it, else the fingers) reach under the overhang
                     under = thumb_tip if squeeze is None or along >= 0.0 else 2.0 * grasp_centre - thumb_tip
-                    for inward in (cfg.thumb_inset if edge else cfg.inward):
+                    if edge:
+                        for o2 in offsets:
+                            for share in cfg.edge_reach:
+                                target = centre + (0.5 * (lo + hi) + o2 * (hi - lo)) * e2
+                                palm = self._edge_palm(rim, centre, target, n, e2, palm_rot, grasp_centre, under, share)
+                                if palm is not None:
+                                    poses.append((-natural + 0.01 * abs(o2) - cfg.edge_depth_weight * share, Pose(palm, palm_rot)))
+                        continue
+                    for inward in cfg.inward:
                         for o1 in offsets:
                             for o2 in offsets:
                                 target = centre + depth * (1.0 - 2.0 * inward) * n + o1 * span1 * e1 + o2 * span2 * e2
                                 palm = target - palm_rot @ grasp_centre
-                                if edge:
-                                    # the digits below, not the grasp centre, `inward` m in from the rim
-                                    below = palm + palm_rot @ under
-                                    palm = palm + (depth - inward - float(np.dot(below - centre, n))) * n
-                                    if not self._beyond_table_edge(palm + palm_rot @ under):
-                                        continue  # no overhang to reach under there
                                 if palm[2] < self.scene.table.top_z + 0.01 and not self._beyond_table_edge(palm):
                                     continue  # the palm would be inside the table
                                 poses.append((-natural + 0.01 * (abs(o1) + abs(o2)) + 0.02 * inward, Pose(palm, palm_rot)))
@@ -270,6 +307,46 @@ class GraspSearch:
 
     def _beyond_table_edge(self, point: np.ndarray) -> bool:
         return not bool(self.scene.table.contains(point[:2])[0])
+
+    def _table_exit(self, point: np.ndarray, n: np.ndarray) -> float:
+        """How far from `point` along the horizontal direction `n` the table top ends."""
+        t = self.scene.table
+        exits = []
+        if abs(n[0]) > 1e-9:
+            exits.append(((t.far_edge_x if n[0] > 0 else t.near_edge_x) - point[0]) / n[0])
+        if abs(n[1]) > 1e-9:
+            exits.append(((t.left_edge_y if n[1] > 0 else t.right_edge_y) - point[1]) / n[1])
+        return float(min(exits)) if exits else math.inf
+
+    def _overhang(self, rim: _RimProfile, centre: np.ndarray, n: np.ndarray, e: np.ndarray, s: float) -> float:
+        """The object's overhang beyond the table edge along `n` at lateral position `s` (along
+        `e`, from the object's centre); -inf off the object."""
+        return rim(s) - self._table_exit(centre + s * e, n)
+
+    def _reaches_under(self, overhang: float) -> bool:
+        """Whether digits below the plate fit under an overhang this long: `edge_clearance` from the
+        table edge and at least half that in from the rim."""
+        return overhang > 1.5 * self.config.edge_clearance
+
+    def _overhang_interval(self, rim: _RimProfile, centre: np.ndarray, n: np.ndarray, e: np.ndarray) -> tuple[float, float]:
+        """The lateral positions where the digits below can reach under the object (lo > hi: nowhere)."""
+        ok = [float(v) for v in np.linspace(rim.lateral_min, rim.lateral_max, 41)
+              if self._reaches_under(self._overhang(rim, centre, n, e, float(v)))]
+        return (min(ok), max(ok)) if ok else (0.0, -1.0)
+
+    def _edge_palm(self, rim: _RimProfile, centre: np.ndarray, target: np.ndarray, n: np.ndarray, e: np.ndarray,
+                   palm_rot: np.ndarray, grasp_centre: np.ndarray, under: np.ndarray, share: float) -> np.ndarray | None:
+        """The palm position that puts the grasp centre at `target` (the plate's mid-plane) shifted
+        along `n` until the digits below the plate are `share` of the local overhang in from the
+        rim, with `edge_clearance` from the table edge; None where the overhang is too small."""
+        palm = target - palm_rot @ grasp_centre
+        below = palm + palm_rot @ under
+        s = float(np.dot(below - centre, e))  # the lateral position of the digits below
+        overhang = self._overhang(rim, centre, n, e, s)
+        if not self._reaches_under(overhang):
+            return None
+        inset = min(share * overhang, overhang - self.config.edge_clearance)
+        return palm + (rim(s) - inset - float(np.dot(below - centre, n))) * n
 
     # -- evaluation -----------------------------------------------------------------------------
     def _open_hand(self, side: str, template: GraspTemplate) -> tuple[dict[str, float], dict[str, float]]:
