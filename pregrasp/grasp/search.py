@@ -262,6 +262,7 @@ class GraspSearch:
             if edge:
                 # a plate's thickness leaves nothing to sample vertically (e1 is vertical for a
                 # horizontal n): lateral positions (along e2) span the part of the rim that overhangs
+                # (its middle and both ends)
                 rim = _RimProfile(hull[:, :2], n[:2], e2[:2])
                 lo, hi = self._overhang_interval(rim, centre, n, e2)
                 if hi < lo:
