@@ -30,8 +30,6 @@ def cd_plan(cd_planner):
     return cd_planner.plan(CD_MID_TABLE, "pregrasp", seed=0)
 
 
-@pytest.mark.xfail(strict=True, reason="known gap: no edge grasp of the CD at this pose survives the physics check's "
-                                       "15 cm lift yet (it pivots about the pinch line and slips out)")
 def test_cd_mid_table_plan_passes_the_physics_check():
     planner = Planner(scene_for(load_library_object("cd")), load_database())
     plan = planner.plan(CD_MID_TABLE, "pregrasp", seed=0)
