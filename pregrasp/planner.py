@@ -396,6 +396,7 @@ class _TrajectoryBuilder:
         self.state = {n: float(v) for n, v in zip(planner._names, planner.start)}
         self.phases: list[PlanPhase] = []
         self.settle_s = _servo_settle_time(planner.scene, planner.robot)
+        self.servo_speed = _servo_speed_limits(planner.scene, planner.robot)
 
     # -- helpers
     def _joints(self, sides: Sequence[str]) -> list[str]:
@@ -417,8 +418,8 @@ class _TrajectoryBuilder:
         start = self._vector(names)
         end = self._vector(names, goal)
         speed = self.p.config.arm_speed
-        traj = time_parametrize(np.stack([start, end]), tuple(names), speed * velocity_limits(self.robot, names),
-                                speed**2 * acceleration_limits(self.robot, names), self.dt)
+        vmax = np.minimum(speed * velocity_limits(self.robot, names), self._servo_limits(names))
+        traj = time_parametrize(np.stack([start, end]), tuple(names), vmax, speed**2 * acceleration_limits(self.robot, names), self.dt)
         self._append(name, kind, traj, object_moves)
 
     def _planned(self, name: str, kind: str, names: Sequence[str], goal: Mapping[str, float], object_pose: TablePose, allow=()) -> None:
@@ -430,7 +431,13 @@ class _TrajectoryBuilder:
                              max_checks=self.p.config.motion_checks, dt=self.dt)
         if not result.success:
             raise PlanningFailure(f"no collision-free arm motion for '{name}': {result.reason}")
-        self._append(name, kind, self._slowed(result.trajectory, self.p.config.arm_speed))
+        # slowed so that no joint outruns its servo (the planner times paths at the joint limits)
+        limits = velocity_limits(self.robot, names)
+        speed = min(self.p.config.arm_speed, float(np.min(self._servo_limits(names) / limits)))
+        self._append(name, kind, self._slowed(result.trajectory, speed))
+
+    def _servo_limits(self, names: Sequence[str]) -> np.ndarray:
+        return np.array([self.servo_speed.get(n, np.inf) for n in names])
 
     def _slowed(self, trajectory: JointTrajectory, speed: float) -> JointTrajectory:
         """The same path, every velocity scaled by `speed` (accelerations by its square)."""
@@ -443,7 +450,7 @@ class _TrajectoryBuilder:
     def _through(self, name: str, kind: str, names: Sequence[str], waypoints: np.ndarray, step_time: float, object_moves: bool) -> None:
         """Constant-rate motion through dense waypoints (a slide or a lift): each step takes at
         least `step_time` and no joint exceeds its velocity limit."""
-        vmax = velocity_limits(self.robot, names)
+        vmax = np.minimum(velocity_limits(self.robot, names), self._servo_limits(names))
         samples = [waypoints[0]]
         for a, b in zip(waypoints[:-1], waypoints[1:]):
             duration = max(step_time, float(np.max(np.abs(b - a) / vmax)))
@@ -633,6 +640,24 @@ def _squeezed(robot, values: Mapping[str, float], amount: float, opened: Mapping
             continue
         direction = delta / np.max(np.abs(delta))
         out.update({j: values[j] + amount * d for j, d in zip(joints, direction)})
+    return out
+
+
+def _servo_speed_limits(scene: Scene, robot, margin: float = 0.5) -> dict[str, float]:
+    """Per arm joint, the speed (rad/s) a position servo can follow: its joint damping b resists
+    b·v, and its torque is capped at the actuator's force range F, so above F / b it saturates
+    and falls behind (a Panda's shoulder: 87 N m / 100 N m s = 0.87 rad/s, half its velocity
+    limit; a lagging wrist jammed on the table edge). `margin` of that leaves torque to
+    accelerate and to hold the arm against the path's curvature."""
+    m = scene.model
+    arm = {j for s in robot.sides for j in robot.arm_joints(s)}
+    out = {}
+    for a in range(m.nu):
+        joint = m.joint(int(m.actuator_trnid[a, 0]))
+        damping = float(m.dof_damping[m.jnt_dofadr[joint.id]])
+        force = float(np.max(np.abs(m.actuator_forcerange[a]))) if m.actuator_forcelimited[a] else np.inf
+        if joint.name in arm and damping > 0 and np.isfinite(force):
+            out[joint.name] = margin * force / damping
     return out
 
 
