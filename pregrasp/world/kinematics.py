@@ -327,10 +327,6 @@ def set_hand(query: SceneQuery, chains: tuple[FingerChain, ...], values: Mapping
     query.forward()
 
 
-ARM_TABLE_CLEARANCE = 0.005
-"""m an arm link (not a hand) must keep from the table in every planned state."""
-
-
 class SceneQuery:
     """Kinematic queries on one scene, with its own `MjData` (one per thread or process)."""
 
@@ -353,10 +349,6 @@ class SceneQuery:
         self._object_geom_array = np.array(self._object_geoms, dtype=int)
         self._hand_geom_sets = {side: self.hand_geoms(side) for side in robot.sides}
         self._fromto = np.zeros(6)
-        # the arms' own collision geoms (not the hands'): they must keep `arm_clearance` from the table
-        self._arm_geoms = tuple(sorted(g for g, side in scene.robot_geom_side.items()
-                                       if g not in self._hand_geom_sets[side] and (m.geom_contype[g] or m.geom_conaffinity[g])))
-        self.arm_clearance = ARM_TABLE_CLEARANCE
 
     # -- state
     def set_configuration(self, q: np.ndarray, object_qpos: np.ndarray | TablePose | None = None) -> None:
@@ -510,23 +502,7 @@ class SceneQuery:
             found.append(Contact(kind, self._geom_label(g1), self._geom_label(g2), -float(contact.dist)))
             if first_only:
                 break
-        if (not found or not first_only) and self.arm_clearance > 0:
-            found += self._arm_table_clearance(first_only)
         return found
-
-    def _arm_table_clearance(self, first_only: bool) -> list[Contact]:
-        """Arm links (not hands) closer to the table than `arm_clearance`: in physics the arm's
-        servos lag and sag a few millimetres off a planned path that grazes the table, and a link
-        that touches it jams there (a Panda wrist pressed on the table edge with 200 N)."""
-        out = []
-        for g in self._arm_geoms:
-            for t in self._table_geoms:
-                dist = mujoco.mj_geomDistance(self.model, self.data, g, t, self.arm_clearance, self._fromto)
-                if dist < self.arm_clearance:
-                    out.append(Contact("robot-table", self._geom_label(g), self._geom_label(t), self.arm_clearance - float(dist)))
-                    if first_only:
-                        return out
-        return out
 
     def _same_hand(self, g1: int, g2: int) -> bool:
         side = self.scene.robot_geom_side.get(g1)
