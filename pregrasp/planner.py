@@ -97,6 +97,8 @@ class Planner:
             self.grasps.validate = self._physics_check
         self.physics_checks_used = 0
         self.anchors = scene_anchors(scene)
+        self.settle_s = _servo_settle_time(scene, self.robot)  # robot properties, read from the model once
+        self.servo_speed = _servo_speed_limits(scene, self.robot)
         self.home = scene.home_configuration()
         self.start = self.home  # where the robot starts the plan being made (`plan`)
         self._physics_verdicts: dict[tuple, str | None] = {}
@@ -313,7 +315,7 @@ class Planner:
         """Close, squeeze and lift a kinematically stable grasp in physics (`pregrasp.sim`, the
         judge's contact model): the hands start at their approach poses with the fingers open and
         the object at rest at `object_pose`; the phases are the plan's own (approach, dwell,
-        `close_and_lift`, the whole lift) and a hold of `physics_hold_s`. Fails when the object rose less than `physics_rise` of it
+        `grasp_tail`, the whole lift) and a hold of `physics_hold_s`. Fails when the object rose less than `physics_rise` of it
         (the kinematic test assumes rigid contacts at the planned points; in physics the pads
         squeeze, roll and slip). Returns the reason it failed, or None."""
         cfg = self.config
@@ -324,23 +326,19 @@ class Planner:
         if self.physics_checks_used >= cfg.physics_checks:
             return "physics check budget used up"
         self.physics_checks_used += 1
+        self.stats["physics_checks"] = self.physics_checks_used
         self._physics_verdicts[key] = why = self._physics_lift(hands, object_pose)
         return why
 
     def _physics_lift(self, hands: Sequence[HandGrasp], object_pose: TablePose) -> str | None:
         cfg = self.config
-        self.stats["physics_checks"] = self.physics_checks_used
         builder = _TrajectoryBuilder(self, 0)
         for h in hands:
             builder.state.update(builder._ik_joint_values(h.side, h.approach_arm_q))
             builder.state.update(h.open_hand_q)
         initial = np.array([builder.state[n] for n in self._names])
-        names = builder._joints([h.side for h in hands])
         try:
-            # the plan's own last phases: from the approach pose in to the grasp, close, lift
-            builder._straight("grasp approach", "grasp", names, {k: v for h in hands for k, v in builder._ik_joint_values(h.side, h.arm_q).items()})
-            builder._dwell("arrive at grasp", "grasp", names)
-            builder.close_and_lift(hands, object_pose, cfg.lift_height)
+            builder.grasp_tail(hands, object_pose)  # the plan's own last phases
         except PlanningFailure:
             return "cannot lift (IK)"
         phases = [Phase(p.name, p.kind, p.trajectory, hands[0].side) for p in builder.phases]
@@ -395,8 +393,8 @@ class _TrajectoryBuilder:
         self.dt = planner.config.dt
         self.state = {n: float(v) for n, v in zip(planner._names, planner.start)}
         self.phases: list[PlanPhase] = []
-        self.settle_s = _servo_settle_time(planner.scene, planner.robot)
-        self.servo_speed = _servo_speed_limits(planner.scene, planner.robot)
+        self.settle_s = planner.settle_s
+        self.servo_speed = planner.servo_speed
 
     # -- helpers
     def _joints(self, sides: Sequence[str]) -> list[str]:
@@ -537,23 +535,23 @@ class _TrajectoryBuilder:
         approach_q = {k: v for h in grasp.hands for k, v in self._ik_joint_values(h.side, h.approach_arm_q).items()}
         self._planned("to grasp", "move", names, {**opened, **approach_q}, object_pose)
         self._dwell("arrive at grasp approach", "move", names)
-        grasp_q = {k: v for h in grasp.hands for k, v in self._ik_joint_values(h.side, h.arm_q).items()}
-        self._straight("grasp approach", "grasp", names, grasp_q)
-        self._dwell("arrive at grasp", "grasp", names)
-        self.close_and_lift(grasp.hands, object_pose, cfg.lift_height)
+        self.grasp_tail(grasp.hands, object_pose)
         return self.phases
 
-    def close_and_lift(self, hands: Sequence[HandGrasp], object_pose: TablePose, height: float) -> None:
-        """From the hands at their grasp poses: (two hands) press the palms toward each other,
-        close (squeezed past contact), hold, lift by `height`."""
+    def grasp_tail(self, hands: Sequence[HandGrasp], object_pose: TablePose) -> None:
+        """From the hands at their approach poses: in to the grasp, (two hands) press the palms
+        toward each other, close (squeezed past contact), hold, lift by `lift_height`."""
         names = self._joints([h.side for h in hands])
+        grasp_q = {k: v for h in hands for k, v in self._ik_joint_values(h.side, h.arm_q).items()}
+        self._straight("grasp approach", "grasp", names, grasp_q)
+        self._dwell("arrive at grasp", "grasp", names)
         if len(hands) > 1:
             self._press_palms(hands, names, object_pose)
         closed = {k: v for h in hands for k, v in h.hand_q.items()}
         opened = {k: v for h in hands for k, v in h.open_hand_q.items()}
         self._straight("close hand", "close", names, _squeezed(self.robot, closed, self.p.config.squeeze, opened))
         self._dwell("hold grip", "close", names)
-        self._lift(hands, names, object_pose, height)
+        self._lift(hands, names, object_pose, self.p.config.lift_height)
 
     def _retreat(self, sides: Sequence[str], names: Sequence[str], object_pose: TablePose) -> None:
         goal = {}
