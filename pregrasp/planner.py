@@ -157,11 +157,13 @@ class Planner:
         category = self._timed("pregrasp", self._category)
         regions = self._timed("pregrasp", self._regions, category, pose)
         failures: list[str] = []
+        tried_in_place: set[str] = set()  # grasp types already searched where the object lies
         # Fig. 7b: the object already lies in a final region: grasp it where it is.
         for name, bounds in regions.items():
             if bounds.contains(pose.x, pose.y):
                 region = self.db.manipulations[name].final_region
                 types = {g.name: g for p in category.preshapes for g in self.db.final_grasp_types(p, region)}
+                tried_in_place.update(types)
                 grasp = self._grasp(list(types.values()), pose, started)
                 if grasp.success:
                     try:
@@ -244,6 +246,24 @@ class Planner:
             self.stats["restarts"] = self.stats.get("restarts", 0) + 1
             performed.append((best_partial[2], best_partial[1]))
             current = reached
+        # Beyond the paper (its planner fails here): no manipulation ended in a grasp — try the
+        # category's grasp types where the object lies; whether one fits comes out of the
+        # grasp search (a narrow box that would tip when slid may still be graspable in place).
+        types = {g: self.db.grasp_types[g] for p in category.preshapes for g in p.grasp_types}
+        if current is not pose:
+            tried_in_place.clear()  # §4.2 slides moved the object: every grasp type is new there
+        untried = [g for name, g in types.items() if name not in tried_in_place]
+        if untried and self._budget_left(started) > 0:
+            grasp = self._grasp(untried, current, started)
+            if grasp.success:
+                self.stats["grasped_in_place"] = True
+                try:
+                    return self._build(pose, current, performed, performed[-1][0].name if performed else None, grasp, category,
+                                       None, None, "pregrasp", seed, started)
+                except PlanningFailure as failure:
+                    failures.append(f"where it lies, grasp found, but {failure}")
+            else:
+                failures.append(f"where it lies: {grasp.reason}")
         raise PlanningFailure("; ".join(dict.fromkeys(failures))[:2000] or "no plan")
 
     def _direct(self, pose: TablePose, rng: np.random.Generator, seed: int, started: float) -> Plan:

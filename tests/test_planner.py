@@ -71,6 +71,18 @@ def test_box_already_in_its_region_is_not_slid():
     assert "slide" not in [p.kind for p in plan.phases]
 
 
+def test_narrow_box_that_would_tip_when_slid_is_grasped_where_it_lies():
+    """A 20 x 4 x 6 cm stapler left of the body, across the slide toward the right shoulder: every
+    preshape pushes at its top, and μ h = 0.5 x 6 cm exceeds the 2 cm half width, so no slide
+    is made (it would tip); the last fallback grasps it where it lies."""
+    planner = Planner(scene_for(load_library_object("stapler")), load_database())
+    pose = TablePose(0.405, 0.036, 0.26)
+    plan = planner.plan(pose, "pregrasp", seed=0)
+    assert plan.success, plan.failure
+    assert not plan.slid and plan.final_pose == pose and plan.stats.get("grasped_in_place")
+    assert plan.manipulation is None and plan.category == "light_box"
+
+
 def test_plan_json_round_trip(cd_plan, tmp_path):
     path = cd_plan.save(tmp_path / "plan.json")
     again = Plan.load(path)
