@@ -73,7 +73,7 @@ def test_box_already_in_its_region_is_not_slid():
 
 def test_narrow_box_that_would_tip_when_slid_is_grasped_where_it_lies():
     """A 20 x 4 x 6 cm stapler left of the body, across the slide toward the right shoulder: every
-    preshape pushes at its top, and μ h = 0.5 x 6 cm exceeds the 2 cm half width, so no slide
+    preshape pushes at its top, and μ h = 0.4 x 6 cm exceeds 0.8 x its 2 cm half width, so no slide
     is made (it would tip); the last fallback grasps it where it lies."""
     planner = Planner(scene_for(load_library_object("stapler")), load_database())
     pose = TablePose(0.405, 0.036, 0.26)
