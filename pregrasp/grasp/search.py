@@ -34,6 +34,7 @@ import numpy as np
 from pregrasp.grasp.closing import close_fingers
 from pregrasp.knowledge.schema import GraspType
 from pregrasp.grasp.contacts import GraspContact, carries_weight, grasp_contacts, grasp_epsilon
+from pregrasp.grasp.hand_shell import HandShell, ObstacleShell
 from pregrasp.world.kinematics import Pose, SceneQuery, arm_ik, finger_chains, set_hand
 from pregrasp.world.scene import TablePose, yaw_rotation
 
@@ -164,6 +165,8 @@ class GraspSearch:
         # reason it fails, or None when it passes
         self.validate: Callable[[tuple[HandGrasp, ...], TablePose], str | None] | None = None
         self._object_pose: TablePose | None = None
+        self._shells: dict[tuple, HandShell] = {}
+        self._obstacles = ObstacleShell(query)
 
     def _reject(self, why: str) -> None:
         self.rejections[why] = self.rejections.get(why, 0) + 1
@@ -375,6 +378,16 @@ class GraspSearch:
         if np.linalg.norm(palm.pos - self.query.shoulder_position(side)) > cfg.reach_radius:
             self._reject("out of reach")
             return None
+        approach = Pose(palm.pos + palm.rot[:, 1] * cfg.clearance, palm.rot)  # back along -r = +y_palm
+        # before any IK: the opened hand alone must not lie in the table or the object there
+        # (a lower bound of the checks below; the IK tolerance of ~0.5 mm is allowed for)
+        shell = self._hand_shell(side, opened)
+        if self._obstacles.penetration(shell.world_points(palm), shell.radii) > cfg.contact_tolerance + 1e-3:
+            self._reject("no collision-free arm pose")
+            return None
+        if self._obstacles.penetration(shell.world_points(approach), shell.radii) > 1e-3:
+            self._reject("no free approach")
+            return None
         ik = self._ik[side]
         self._set_hand(side, opened)
 
@@ -391,7 +404,6 @@ class GraspSearch:
         if not grasp.success:
             self._reject("no collision-free arm pose")
             return None
-        approach = Pose(palm.pos + palm.rot[:, 1] * cfg.clearance, palm.rot)  # back along -r = +y_palm
 
         def free_at_approach(q: np.ndarray) -> bool:
             self.query.set_arm(side, q)
@@ -403,6 +415,12 @@ class GraspSearch:
             return None
         self.query.set_arm(side, grasp.q)
         return grasp.q, back.q, approach
+
+    def _hand_shell(self, side: str, opened: Mapping[str, float]) -> HandShell:
+        key = (side, *sorted(opened.items()))
+        if key not in self._shells:
+            self._shells[key] = HandShell(self.query, side, opened)
+        return self._shells[key]
 
     def _evaluate(self, template: GraspTemplate, palms: Mapping[str, Pose]) -> tuple[float, tuple[GraspContact, ...], list[HandGrasp]] | None:
         hands = []
