@@ -14,7 +14,9 @@ object's weight: a linear feasibility problem over the friction-cone edge magnit
     Σ_ij λ_ij w_ij = (0, 0, m g, 0, 0, 0) / (1, L)   and   Σ_j λ_ij ≤ F_i,
 
 with w_ij the primitive wrenches of `contact_wrenches` (normal component 1, so Σ_j λ_ij is the
-normal force of contact i).
+normal force of contact i; F_i a finger link's limit from its servos), and for each hand the
+torques its contact forces load on each arm and wrist joint k within that servo's limit,
+|Σ_(i on the hand) Σ_j λ_ij J_k(p_i)ᵀ f_ij| ≤ τ_k (f_ij the force part of w_ij).
 """
 
 from __future__ import annotations
@@ -28,10 +30,9 @@ from scipy.optimize import linprog
 
 from pregrasp.adapt.rating import finger_force_limit
 from pregrasp.grasp.quality import contact_wrenches, epsilon_of_wrenches
-from pregrasp.world.kinematics import FingerChain, SceneQuery, finger_chains
+from pregrasp.world.kinematics import FingerChain, SceneQuery, arm_servo_limits, finger_chains
 
 GRAVITY = 9.81
-PALM_FORCE_LIMIT = 40.0  # N: a palm contact is pushed by the arm, far stronger than a finger
 NORMAL_FROM_GAP = 2e-4  # m: gaps at least this wide give the contact normal
 
 
@@ -44,7 +45,8 @@ class GraspContact:
     point: tuple[float, float, float]
     normal: tuple[float, float, float]
     distance: float
-    force_limit: float  # N along the normal
+    force_limit: float  # N along the normal (a finger link: its own servos'; the palm: unbounded here, see `carries_weight`)
+    body: int = -1  # the hand body that touches (its arm and wrist servos carry the contact's load)
 
 
 def _surface_normals(query: SceneQuery, points_world: np.ndarray) -> np.ndarray:
@@ -95,9 +97,9 @@ def grasp_contacts(query: SceneQuery, sides: Sequence[str], tolerance: float = 2
             normal = face_normal if normal is None else normal
         else:  # penetrating: the nearest points of MuJoCo's distance query give no direction
             normal = face_normal
-        limit = PALM_FORCE_LIMIT if chain is None else link_force_limit(query, chain, body, on_hand, normal)
+        limit = np.inf if chain is None else link_force_limit(query, chain, body, on_hand, normal)
         contacts.append(GraspContact(side=side, part=part, point=tuple(map(float, on_object)), normal=tuple(map(float, normal)),
-                                     distance=float(dist), force_limit=float(limit)))
+                                     distance=float(dist), force_limit=float(limit), body=body))
     return tuple(contacts)
 
 
@@ -147,11 +149,37 @@ def carries_weight(query: SceneQuery, contacts: Sequence[GraspContact], friction
     weight = query.scene.object.mass * GRAVITY
     target = np.array([0.0, 0.0, weight, 0.0, 0.0, 0.0])
     n = len(contacts)
-    bounds_matrix = np.zeros((n, n * edges))
-    for i in range(n):
-        bounds_matrix[i, i * edges:(i + 1) * edges] = 1.0
+    limits = np.array([c.force_limit for c in contacts])
+    bounded = np.flatnonzero(np.isfinite(limits))
+    rows = np.zeros((len(bounded), n * edges))
+    for r, i in enumerate(bounded):
+        rows[r, i * edges:(i + 1) * edges] = 1.0
+    arm_rows, arm_limits = _arm_load_rows(query, contacts, wrenches[:, :3], edges)
     result = linprog(
-        c=np.ones(n * edges), A_eq=wrenches.T, b_eq=target, A_ub=bounds_matrix,
-        b_ub=np.array([c.force_limit for c in contacts]), bounds=(0, None), method="highs",
+        c=np.ones(n * edges), A_eq=wrenches.T, b_eq=target, A_ub=np.vstack([rows, arm_rows]),
+        b_ub=np.concatenate([limits[bounded], arm_limits]), bounds=(0, None), method="highs",
     )
     return bool(result.status == 0)
+
+
+def _arm_load_rows(query: SceneQuery, contacts: Sequence[GraspContact], forces: np.ndarray, edges: int) -> tuple[np.ndarray, np.ndarray]:
+    """Rows of |Σ_(i on hand h) Σ_j λ_ij J_k(p_i)ᵀ f_ij| ≤ τ_k for each hand h and each of its arm
+    and wrist joints k: every contact force of a hand is carried through its wrist and arm, whose
+    servos hold at most their torque limits τ_k (a Shadow Hand's wrist flexion 2.2 N m caps a
+    two-handed squeeze of a 3.85 kg jug). The robot's own weight is compensated in the model."""
+    n = len(contacts)
+    rows, limits = [], []
+    for side in sorted({c.side for c in contacts}):
+        dofs, torque = arm_servo_limits(query.scene, side)
+        load = np.zeros((len(dofs), n * edges))
+        for i, c in enumerate(contacts):
+            if c.side != side or c.body < 0:
+                continue
+            jac = query.point_jacobian(c.body, np.asarray(c.point), dofs)  # (3, k)
+            load[:, i * edges:(i + 1) * edges] = jac.T @ forces[i * edges:(i + 1) * edges].T
+        finite = np.isfinite(torque)
+        rows += [load[finite], -load[finite]]
+        limits += [torque[finite], torque[finite]]
+    if not rows:
+        return np.zeros((0, n * edges)), np.zeros(0)
+    return np.vstack(rows), np.concatenate(limits)

@@ -277,6 +277,20 @@ class FingerChain:
         return lim[self.free]
 
 
+def _servo_torque_limit(m: mujoco.MjModel, joint: int) -> float:
+    """The force range of the position servo driving `joint` (inf without one)."""
+    servos = [a for a in range(m.nu) if m.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT and m.actuator_trnid[a, 0] == joint]
+    return float(m.actuator_forcerange[servos[0], 1]) if servos and m.actuator_forcelimited[servos[0]] else np.inf
+
+
+@functools.lru_cache(maxsize=32)
+def arm_servo_limits(scene: Scene, side: str) -> tuple[np.ndarray, np.ndarray]:
+    """The dofs of one arm's IK joints (arm and wrist) and their servos' torque limits (N m)."""
+    m = scene.model
+    ids = [m.joint(n).id for n in scene.robot.ik_joints(side)]
+    return np.array([m.jnt_dofadr[j] for j in ids]), np.array([_servo_torque_limit(m, j) for j in ids])
+
+
 @functools.lru_cache(maxsize=32)
 def finger_chains(scene: Scene, side: str) -> tuple[FingerChain, ...]:
     """The finger chains of one hand, with the tendon couplings the model declares (cached per scene)."""
@@ -305,8 +319,7 @@ def finger_chains(scene: Scene, side: str) -> tuple[FingerChain, ...]:
         for i, joint in enumerate(ids):
             if i in followers:
                 continue  # driven through its leader's servo
-            servos = [a for a in range(m.nu) if m.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT and m.actuator_trnid[a, 0] == joint]
-            torques.append(float(m.actuator_forcerange[servos[0], 1]) if servos else np.inf)
+            torques.append(_servo_torque_limit(m, joint))
         chains.append(
             FingerChain(
                 side=side, name=finger, joints=names,
