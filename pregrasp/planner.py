@@ -66,6 +66,7 @@ class PlannerConfig:
     lift_height: float = 0.15  # m
     retreat: float = 0.06  # m, palm back from the object after the slide
     slide_speed: float = 0.05  # m/s of the object during the slide
+    lift_speed: float = 0.05  # m/s of the palms during the lift
     squeeze: float = 0.2  # rad: grasp fingers commanded past contact along their closing direction so the servos grip
     palm_press: float = 0.01  # m: with two hands, the palms are commanded this far into the object along their normals
     arm_speed: float = 0.5  # free and approach motions at this fraction of the joint velocity limits (the servos lag v × damping / kp and saturate)
@@ -640,7 +641,7 @@ class _TrajectoryBuilder:
                 seeds[side] = result.q
                 row.append(np.concatenate([result.q, fingers[side]]))
             waypoints.append(np.concatenate(row))
-        self._through("lift", "lift", names, np.array(waypoints), 0.01 / 0.05, object_moves=True)
+        self._through("lift", "lift", names, np.array(waypoints), 0.01 / self.p.config.lift_speed, object_moves=True)
 
 
 def _squeezed(robot, values: Mapping[str, float], amount: float, opened: Mapping[str, float]) -> dict[str, float]:
