@@ -44,6 +44,7 @@ from pregrasp.motion.timing import acceleration_limits, time_parametrize, veloci
 from pregrasp.motion.trajectory import JointTrajectory
 from pregrasp.plan import Plan, PlanPhase
 from pregrasp.sim.execute import Phase, execute
+from pregrasp.sim.judge import judge
 from pregrasp.world.kinematics import Pose, SceneQuery, arm_ik, finger_chains
 from pregrasp.world.scene import Scene, TablePose
 
@@ -75,7 +76,7 @@ class PlannerConfig:
     physics_check: bool = True  # a stable grasp must also close, squeeze and lift the object in physics
     physics_checks: int = 8  # grasps checked in physics per plan at most (a count: repeatable)
     physics_rise: float = 0.8  # the check passes when the object rose this fraction of `lift_height` and stayed up
-    physics_hold_s: float = 0.5  # s the check holds the object after the lift
+    physics_hold_s: float = 2.0  # s the check holds the object after the lift: as long as the judge does (a stapler held 0.5 s slid out during the judge's 2 s)
 
 
 class PlanningFailure(Exception):
@@ -364,9 +365,12 @@ class Planner:
             return "cannot lift (IK)"
         phases = [Phase(p.name, p.kind, p.trajectory, hands[0].side) for p in builder.phases]
         record = execute(self.scene, phases, initial, object_pose, settle_s=0.02, hold_s=cfg.physics_hold_s, disturbance=None)
+        verdict = judge(record)  # the judge's own lifted and held tests, and at least `physics_rise` of the lift
         rise = float(record.hold.object_final[2] - record.rest_pose[2])
-        if rise < cfg.physics_rise * cfg.lift_height:
+        if not verdict.lifted or rise < cfg.physics_rise * cfg.lift_height:
             return "not lifted in physics"
+        if not verdict.held:
+            return "not held in physics"
         return None
 
     # ------------------------------------------------------------------------------------------
