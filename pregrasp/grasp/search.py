@@ -145,6 +145,24 @@ def palm_rotation(normal: np.ndarray, finger_direction: np.ndarray) -> np.ndarra
     return np.column_stack([np.cross(y, z), y, z])
 
 
+def _chords(hull, rot: np.ndarray, n: np.ndarray, lateral: Sequence[tuple[np.ndarray, tuple[float, float]]]) -> dict[tuple[float, float], tuple[float, float]]:
+    """Where the line through each lateral point (world axes, about the object's centre) along the
+    side normal `n` enters and leaves the object's convex `hull` (object frame, turned by `rot`):
+    {key: (entry, exit)} as coordinates along n, entry the larger; points that miss the object
+    are left out (a grasp centre there would close on air)."""
+    reach = 2.0 * float(np.max(np.linalg.norm(hull.vertices, axis=1))) + 0.1
+    origins = np.array([rot.T @ (p + reach * n) for p, _ in lateral])
+    directions = np.repeat((rot.T @ -n)[None, :], len(lateral), axis=0)
+    points, rays, _ = hull.ray.intersects_location(origins, directions, multiple_hits=True)
+    out: dict[tuple[float, float], tuple[float, float]] = {}
+    along = (points @ rot.T) @ n if len(points) else np.zeros(0)
+    for k, (_, key) in enumerate(lateral):
+        hits = along[rays == k]
+        if hits.size:
+            out[key] = (float(hits.max()), float(hits.min()))
+    return out
+
+
 class GraspSearch:
     """Grasp search on one scene; IK solvers, finger chains and the query are built once."""
 
@@ -267,6 +285,8 @@ class GraspSearch:
                 lo, hi = self._overhang_interval(rim, centre, n, e2)
                 if hi < lo:
                     continue  # nothing overhangs far enough to reach under
+            if not edge:
+                chords = _chords(obj.mesh.convex_hull, rot, n, [(o1 * span1 * e1 + o2 * span2 * e2, (o1, o2)) for o1 in offsets for o2 in offsets])
             side_face = abs(n[2]) < 0.5
             for tilt in (cfg.tilts_deg if side_face else (0.0,)):
                 t = math.radians(tilt)
@@ -296,13 +316,14 @@ class GraspSearch:
                                     poses.append((-natural + 0.01 * abs(o2) - cfg.edge_depth_weight * share, Pose(palm, palm_rot)))
                         continue
                     for inward in cfg.inward:
-                        for o1 in offsets:
-                            for o2 in offsets:
-                                target = centre + depth * (1.0 - 2.0 * inward) * n + o1 * span1 * e1 + o2 * span2 * e2
-                                palm = target - palm_rot @ grasp_centre
-                                if palm[2] < self.scene.table.top_z + 0.01 and not self._beyond_table_edge(palm):
-                                    continue  # the palm would be inside the table
-                                poses.append((-natural + 0.01 * (abs(o1) + abs(o2)) + 0.02 * inward, Pose(palm, palm_rot)))
+                        for (o1, o2), (near, far) in chords.items():
+                            # `inward` of the object's own chord along n at this lateral point (a
+                            # tapered handle is thinner than the barrel that sets the support)
+                            target = centre + o1 * span1 * e1 + o2 * span2 * e2 + (near - inward * (near - far)) * n
+                            palm = target - palm_rot @ grasp_centre
+                            if palm[2] < self.scene.table.top_z + 0.01 and not self._beyond_table_edge(palm):
+                                continue  # the palm would be inside the table
+                            poses.append((-natural + 0.01 * (abs(o1) + abs(o2)) + 0.02 * inward, Pose(palm, palm_rot)))
         poses.sort(key=lambda item: item[0])
         return [p for _, p in poses]
 
