@@ -2,12 +2,16 @@
 
 A grasp template gives, per hand, a hand configuration c_g and the object side the hand comes
 from. Candidate palm poses put the template's *grasp centre* (where its thumb and fingers meet,
-by forward kinematics of c_g) at points of the object near that side — on a grid over the side,
-at fractions of the depth inside it; at an edge (near or far side), with the digits that end
-below the plate at shares of the object's overhang beyond the table edge in from its rim — with
-hand orientations sampled around it (the palm normal tilted from facing the side toward facing
-down or up, and turned about itself), the most natural first: fingers pointing away from the
-shoulder. For each candidate:
+by forward kinematics of c_g) at points of the object near that side — on a grid over the side
+centred on the object's centre of mass (along its own axes from above), at fractions of the
+object's own chord there (its collision parts, so a thin handle is not taken for the hull's
+cone); at an edge (near or far side), with the digits that end below the plate at shares of the
+object's overhang beyond the table edge in from its rim — with hand orientations sampled around
+it (the palm normal tilted from facing the side toward facing down or up, and turned about
+itself), the most natural first: fingers pointing away from the shoulder. Along the closing axis
+the hand then moves so that the open thumb clears the object and the closed one reaches it: a
+thumb that stays put while the fingers close (top_grasp) waits at the object's side, whatever
+the object's width. For each candidate:
 
 1. the arm IK must reach the palm pose and the approach pose `clearance` back along the palm
    normal, with the arm, palm and (at the approach) the whole hand free of collisions;
@@ -29,13 +33,15 @@ import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 
+import mujoco
 import numpy as np
+from scipy.spatial import ConvexHull
 
 from pregrasp.grasp.closing import close_fingers
 from pregrasp.knowledge.schema import GraspType
 from pregrasp.grasp.contacts import GraspContact, carries_weight, grasp_contacts, grasp_epsilon
 from pregrasp.world.kinematics import Pose, SceneQuery, arm_ik, finger_chains, set_hand
-from pregrasp.world.scene import TablePose, yaw_rotation
+from pregrasp.world.scene import OBJECT_BODY, TablePose, yaw_rotation
 
 SIDE_NORMALS = {  # outward normals of the object's sides, in the world frame at the final pose
     "near": np.array([-1.0, 0.0, 0.0]),
@@ -66,7 +72,7 @@ class GraspSearchConfig:
     contact_tolerance: float = 2e-3
     clearance: float = 0.06
     open_fraction: float = 0.3
-    inward: tuple[float, ...] = (0.1, 0.5)  # grasp centre this fraction of the depth inside the approached side
+    inward: tuple[float, ...] = (0.1, 0.5)  # grasp centre this fraction of the object's local chord inside the approached side
     # near/far side: the digits below the plate (thumb or fingers) reach this share of the object's
     # overhang beyond the table edge in from its rim, the deepest first
     edge_reach: tuple[float, ...] = (0.4, 0.25)
@@ -145,22 +151,53 @@ def palm_rotation(normal: np.ndarray, finger_direction: np.ndarray) -> np.ndarra
     return np.column_stack([np.cross(y, z), y, z])
 
 
-def _chords(hull, rot: np.ndarray, n: np.ndarray, lateral: Sequence[tuple[np.ndarray, tuple[float, float]]]) -> dict[tuple[float, float], tuple[float, float]]:
-    """Where the line through each lateral point (world axes, about the object's centre) along the
-    side normal `n` enters and leaves the object's convex `hull` (object frame, turned by `rot`):
-    {key: (entry, exit)} as coordinates along n, entry the larger; points that miss the object
-    are left out (a grasp centre there would close on air)."""
-    reach = 2.0 * float(np.max(np.linalg.norm(hull.vertices, axis=1))) + 0.1
-    origins = np.array([rot.T @ (p + reach * n) for p, _ in lateral])
-    directions = np.repeat((rot.T @ -n)[None, :], len(lateral), axis=0)
-    points, rays, _ = hull.ray.intersects_location(origins, directions, multiple_hits=True)
-    out: dict[tuple[float, float], tuple[float, float]] = {}
-    along = (points @ rot.T) @ n if len(points) else np.zeros(0)
-    for k, (_, key) in enumerate(lateral):
-        hits = along[rays == k]
-        if hits.size:
-            out[key] = (float(hits.max()), float(hits.min()))
-    return out
+def _part_planes(parts: Sequence, rot: np.ndarray, centre: np.ndarray) -> list[np.ndarray]:
+    """Each convex collision part's faces in the world, rows (A, b) with |A| = 1 and A x + b ≤ 0
+    inside, for the object turned by `rot` about `centre`."""
+    return [ConvexHull(np.asarray(part.vertices) @ rot.T + centre).equations for part in parts]
+
+
+def _line_intervals(planes: np.ndarray, points: np.ndarray, d: np.ndarray, radii: np.ndarray | float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """Where the lines p + t·d (one per row of `points`) run inside the convex polytope of
+    `planes` grown by `radii`: A(p + t d) + b ≤ r for every face, an interval [lo, hi] of t per
+    line (lo > hi: the line misses it)."""
+    normals, offsets = planes[:, :3], planes[:, 3]
+    s = points @ normals.T + offsets[None, :] - np.broadcast_to(np.asarray(radii, dtype=float), (len(points),))[:, None]
+    a = np.broadcast_to(normals @ d, s.shape)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = -s / a
+        hi = np.where(a > 1e-12, t, math.inf).min(axis=1)
+        lo = np.where(a < -1e-12, t, -math.inf).max(axis=1)
+    outside = np.any((np.abs(a) <= 1e-12) & (s > 0.0), axis=1)
+    return np.where(outside, math.inf, lo), np.where(outside, -math.inf, hi)
+
+
+def _chords(parts: Sequence[np.ndarray], centre: np.ndarray, n: np.ndarray, lateral: Sequence[tuple[np.ndarray, tuple[float, float]]]) -> dict[tuple[float, float], tuple[float, float]]:
+    """Where the line through each lateral point (about `centre`) along the side normal `n` enters
+    and leaves the object's collision parts (`_part_planes`): {key: (entry, exit)} as coordinates
+    along n from the centre, entry the larger; points that miss the object are left out (a grasp
+    centre there would close on air). The parts, not the hull: a tapered handle is thinner than
+    the hull's cone from knob to barrel."""
+    points = centre + np.array([p for p, _ in lateral]).reshape(-1, 3)
+    entry, leave = np.full(len(points), -math.inf), np.full(len(points), math.inf)
+    for planes in parts:
+        lo, hi = _line_intervals(planes, points, n)
+        hit = lo <= hi
+        entry = np.where(hit, np.maximum(entry, hi), entry)
+        leave = np.where(hit, np.minimum(leave, lo), leave)
+    return {key: (float(entry[k]), float(leave[k])) for k, (_, key) in enumerate(lateral) if entry[k] > -math.inf}
+
+
+def _exit_shift(parts: Sequence[np.ndarray], points: np.ndarray, radii: np.ndarray, u: np.ndarray) -> float:
+    """The least shift δ such that every sphere (centres `points`, `radii`) moved by −δ·u lies
+    outside every collision part: the upper end, over spheres and parts, of the interval of δ in
+    which the line p − δu runs inside the part grown by the radius; −inf when none meets a part."""
+    shift = -math.inf
+    for planes in parts:
+        lo, hi = _line_intervals(planes, points, -u, radii)
+        if np.any(lo <= hi):
+            shift = max(shift, float(hi[lo <= hi].max()))
+    return shift
 
 
 class GraspSearch:
@@ -177,6 +214,7 @@ class GraspSearch:
         self._hand_geoms = {s: query.hand_geoms(s) for s in self.robot.sides}
         self.rejections: dict[str, int] = {}
         self._centres: dict[tuple[str, str], np.ndarray] = {}
+        self._thumbs: dict[tuple[str, str], tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]] = {}
         self.seeds: dict[str, tuple[np.ndarray, ...]] = {}  # extra IK seeds per arm, tried before home
         # a last check of a kinematically stable grasp (e.g. the planner's physics check): the
         # reason it fails, or None when it passes
@@ -220,6 +258,30 @@ class GraspSearch:
             self._centres[key] = (centre, axis / norm if norm > 1e-6 else np.zeros(3), tips.get("th", centre))
             self.query.set_configuration(saved)
         return self._centres[key][0]
+
+    def thumb_spheres(self, side: str, template: GraspTemplate) -> tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]:
+        """The thumb's collision capsules as chains of spheres (centres in the palm frame, radii;
+        spaced at most a radius apart along each axis), in the template's open and closed hand."""
+        key = (side, template.name)
+        if key not in self._thumbs:
+            model, data = self.query.model, self.query.data
+            thumb = [c for c in self._chains[side] if c.name == "th"]
+            saved = self.query.configuration()
+            out = []
+            for values in self._open_hand(side, template):
+                self._set_hand(side, values)
+                palm = self.query.palm_pose(side)
+                centres, radii = [], []
+                for geom in (g for c in thumb for g in c.geoms if model.geom_type[g] == mujoco.mjtGeom.mjGEOM_CAPSULE):
+                    radius, half = float(model.geom_size[geom][0]), float(model.geom_size[geom][1])
+                    axis = data.geom_xmat[geom].reshape(3, 3)[:, 2]
+                    for t in np.linspace(-half, half, int(math.ceil(2.0 * half / radius)) + 1):
+                        centres.append(palm.rot.T @ (data.geom_xpos[geom] + t * axis - palm.pos))
+                        radii.append(radius)
+                out.append((np.array(centres).reshape(-1, 3), np.array(radii)))
+            self.query.set_configuration(saved)
+            self._thumbs[key] = (out[0], out[1])
+        return self._thumbs[key]
 
     def closing_axis(self, side: str, template: GraspTemplate) -> np.ndarray:
         """Unit vector from the thumb tip to the fingers' mean tip in the palm frame (zero without
@@ -269,11 +331,18 @@ class GraspSearch:
         down = np.array([0.0, 0.0, -1.0])
         poses: list[tuple[float, Pose]] = []
         hull = np.asarray(obj.mesh.convex_hull.vertices) @ rot.T  # object points about the centre, world axes
+        parts = _part_planes(obj.convex_parts, rot, centre)
+        (open_thumb, open_radii), (closed_thumb, closed_radii) = self.thumb_spheres(side, template)
+        # the centre of mass about the centre, world axes: the lateral grid is centred on it, as
+        # gravity's torque about a grasp is m g times its distance from it (a bat's lies 18 cm
+        # from its middle, toward the barrel)
+        com = rot @ self.query.model.body_ipos[self.query.model.body(OBJECT_BODY).id]
         for n in self._side_normals(approach, object_pose):
-            e1, e2 = _orthonormal(n)
-            # the object's support along n, e1, e2: exact for any shape (a disc turned by 45° is
-            # still 6 cm deep, its bounding box is not)
-            depth = float(np.max(hull @ n))
+            # from above or below, the grid runs along the object's own axes (over a turned long
+            # object a grid along the world's axes mostly misses it)
+            e1, e2 = _orthonormal(n) if abs(n[2]) < 0.5 else (rot[:, 0], rot[:, 1])
+            # the object's support along e1, e2: exact for any shape (a disc turned by 45° is
+            # still 6 cm wide, its bounding box is not)
             span1 = float(np.max(np.abs(hull @ e1)))
             span2 = float(np.max(np.abs(hull @ e2)))
             offsets = np.linspace(-0.5, 0.5, grid) if grid > 1 else np.zeros(1)
@@ -286,14 +355,17 @@ class GraspSearch:
                 if hi < lo:
                     continue  # nothing overhangs far enough to reach under
             if not edge:
-                chords = _chords(obj.mesh.convex_hull, rot, n, [(o1 * span1 * e1 + o2 * span2 * e2, (o1, o2)) for o1 in offsets for o2 in offsets])
+                c1, c2 = float(com @ e1), float(com @ e2)
+                chords = _chords(parts, centre, n, [((c1 + o1 * span1) * e1 + (c2 + o2 * span2) * e2, (o1, o2)) for o1 in offsets for o2 in offsets])
             side_face = abs(n[2]) < 0.5
             for tilt in (cfg.tilts_deg if side_face else (0.0,)):
                 t = math.radians(tilt)
                 # palm normal from facing the side (tilt 0) toward facing down (+90°) or up (−90°)
                 r = -n * math.cos(t) + down * math.sin(t) if side_face else -n
                 r /= np.linalg.norm(r)
-                f1, f2 = _orthonormal(r)
+                # from above or below, the turns start at the object's own x axis, so that the
+                # fingers run along and across it whatever its yaw
+                f1, f2 = _orthonormal(r) if side_face else (e1, np.cross(r, e1))
                 for a in np.linspace(0, 2 * math.pi, turns, endpoint=False):
                     w = math.cos(a) * f1 + math.sin(a) * f2
                     palm_rot = palm_rotation(r, w)
@@ -319,8 +391,17 @@ class GraspSearch:
                         for (o1, o2), (near, far) in chords.items():
                             # `inward` of the object's own chord along n at this lateral point (a
                             # tapered handle is thinner than the barrel that sets the support)
-                            target = centre + o1 * span1 * e1 + o2 * span2 * e2 + (near - inward * (near - far)) * n
+                            target = centre + (c1 + o1 * span1) * e1 + (c2 + o2 * span2) * e2 + (near - inward * (near - far)) * n
                             palm = target - palm_rot @ grasp_centre
+                            # along the closing axis, the open thumb must clear the object and the
+                            # closed thumb reach it: a thumb that does not open (it waits at the
+                            # object's side while the fingers close) goes to the local surface
+                            u = palm_rot @ closing
+                            cleared = _exit_shift(parts, palm + open_thumb @ palm_rot.T, open_radii, u)
+                            reached = _exit_shift(parts, palm + closed_thumb @ palm_rot.T, closed_radii, u)
+                            shift = max(cleared, min(0.0, reached))
+                            if math.isfinite(shift):
+                                palm = palm - shift * u
                             if palm[2] < self.scene.table.top_z + 0.01 and not self._beyond_table_edge(palm):
                                 continue  # the palm would be inside the table
                             poses.append((-natural + 0.01 * (abs(o1) + abs(o2)) + 0.02 * inward, Pose(palm, palm_rot)))

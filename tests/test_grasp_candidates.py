@@ -1,0 +1,81 @@
+"""Final-grasp candidates along a long, tapered object (a bat lying on the table) and a box."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import trimesh
+
+from pregrasp.grasp.search import _chords, _exit_shift, _part_planes, template_from_grasp_type
+from pregrasp.knowledge.loader import load_database
+from pregrasp.planner import Planner
+from pregrasp.world.objects import load_library_object
+from pregrasp.world.scene import TablePose, scene_for, yaw_rotation
+
+BAT_IN_FRONT = TablePose(0.6000, -0.3696, -1.1923)  # the bat after its slide in front of the right shoulder
+
+
+def test_exit_shift_moves_a_sphere_just_out_of_a_box():
+    centre = np.array([1.0, 0.0, 0.5])
+    parts = _part_planes([trimesh.creation.box((0.2, 0.04, 0.06))], np.eye(3), centre)
+    u = np.array([0.0, 1.0, 0.0])
+    # a 1 cm sphere 5 mm inside the box's -y face leaves it 5 mm back along -u; one 2 cm clear may come 2 cm closer
+    assert _exit_shift(parts, centre + [[0.0, -0.025, 0.0]], np.array([0.01]), u) == pytest.approx(0.005)
+    assert _exit_shift(parts, centre + [[0.0, -0.05, 0.0]], np.array([0.01]), u) == pytest.approx(-0.02)
+    assert _exit_shift(parts, centre + [[0.0, -0.05, 0.1]], np.array([0.01]), u) == -math.inf  # its line misses the box
+
+
+def test_chords_follow_the_bat_handle_not_its_hull():
+    bat = load_library_object("baseball_bat")
+    parts = _part_planes(bat.convex_parts, np.eye(3), np.zeros(3))
+    up = np.array([0.0, 0.0, 1.0])
+    chords = _chords(parts, np.zeros(3), up, [(np.array([-0.3, 0.0, 0.0]), "handle"), (np.array([0.3, 0.0, 0.0]), "barrel"),
+                                              (np.array([-0.3, 0.02, 0.0]), "beside the handle")])
+    assert chords["handle"] == pytest.approx((0.0125, -0.0125), abs=2e-4)  # 25 mm thick there
+    assert chords["barrel"] == pytest.approx((0.0332, -0.0332), abs=2e-4)
+    assert "beside the handle" not in chords  # within the barrel's width, but off the handle
+    hull = _part_planes([bat.mesh.convex_hull], np.eye(3), np.zeros(3))
+    top, _ = _chords(hull, np.zeros(3), up, [(np.array([-0.3, 0.0, 0.0]), "handle")])["handle"]
+    assert top > 0.016  # the hull's cone from knob to barrel is much thicker than the handle
+
+
+@pytest.fixture(scope="module")
+def bat_planner():
+    return Planner(scene_for(load_library_object("baseball_bat")), load_database())
+
+
+def test_top_grasp_candidates_put_the_thumb_at_the_bat_side_around_its_centre_of_mass(bat_planner):
+    scene, search = bat_planner.scene, bat_planner.grasps
+    template = template_from_grasp_type(load_database().grasp_types["top_grasp"])
+    bat_planner.query.set_configuration(bat_planner.home, BAT_IN_FRONT)
+    palms = search.candidates("right", template, BAT_IN_FRONT, 1)
+    assert palms
+    rot = yaw_rotation(BAT_IN_FRONT.yaw)
+    centre = np.array([BAT_IN_FRONT.x, BAT_IN_FRONT.y, scene.table.top_z + scene.object.extents[2] / 2])
+    parts = _part_planes(scene.object.convex_parts, rot, centre)
+    (open_thumb, radii), _ = search.thumb_spheres("right", template)
+    closing = search.closing_axis("right", template)
+    for palm in palms:
+        # top_grasp's thumb does not move while the fingers close: it waits touching the object's side
+        shift = _exit_shift(parts, palm.pos + open_thumb @ palm.rot.T, radii, palm.rot @ closing)
+        assert shift == pytest.approx(0.0, abs=1e-6) or shift == -math.inf
+    # the most natural orientation is tried first at the centre of mass along the bat (gravity's
+    # torque about the grasp is m g times the distance): fingers across its axis
+    first = rot.T @ (palms[0].pos + palms[0].rot @ search.grasp_centre("right", template) - centre)
+    com = np.asarray(scene.object.mesh.center_mass)
+    assert abs(first[0] - com[0]) < 0.03, (first, com)
+    assert abs(float((rot.T @ palms[0].rot[:, 2])[0])) < 1e-6
+
+
+def test_the_bat_is_grasped_from_above_and_lifted_in_physics(bat_planner):
+    planner = bat_planner
+    planner.stats, planner.timers = {}, {"grasp": 0.0}
+    planner.grasp_candidates_used = planner.physics_checks_used = 0
+    planner._physics_verdicts = {}
+    planner.query.set_configuration(planner.home, BAT_IN_FRONT)
+    result = planner._grasp([load_database().grasp_types["top_grasp"]], BAT_IN_FRONT, 0.0)
+    assert result.success, result.reason
+    assert planner.physics_checks_used >= 1
+
