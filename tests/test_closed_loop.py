@@ -44,6 +44,19 @@ def test_table_pose_of_reads_position_and_yaw_and_refuses_tilted_objects():
     assert table_pose_of(tilted) is None
 
 
+def test_table_pose_of_a_rolled_bat_is_the_heading_of_its_axis():
+    yaw, roll = 0.7, 1.1  # a bat lying along x, turned by `yaw` and rolled about its own axis
+    q = np.zeros(4)
+    mujoco.mju_mulQuat(q, np.array([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]), np.array([math.cos(roll / 2), math.sin(roll / 2), 0.0, 0.0]))
+    rolled = np.array([0.4, -0.2, 0.75, *q])
+    assert table_pose_of(rolled) is None  # read as an upright object, it is tilted by the roll
+    pose = table_pose_of(rolled, roll_axis=0)
+    assert (pose.x, pose.y) == (0.4, -0.2) and pose.yaw == pytest.approx(yaw)
+    pitch = math.radians(20)  # its axis no longer level: not lying the way the planner assumes
+    pitched = np.array([0.4, -0.2, 0.75, math.cos(pitch / 2), 0.0, math.sin(pitch / 2), 0.0])
+    assert table_pose_of(pitched, roll_axis=0) is None
+
+
 def test_closed_loop_recovers_when_the_object_is_nudged_after_the_slide(tin):
     scene, planner, plan = tin
     closed = execute_closed_loop(scene, plan, planner, disturbance=False, nudge=_nudge(scene))

@@ -474,3 +474,9 @@ def test_objects_command_table(capsys):
     lines = capsys.readouterr().out.splitlines()
     assert lines[0].split()[:2] == ["name", "category"] and len(lines) == 2 + 18
     assert lines[2].split()[:3] == ["cd", "flat", "0.016"]
+
+
+def test_only_bodies_of_revolution_lying_down_have_a_roll_axis():
+    assert load_library_object("baseball_bat").roll_axis == 0
+    for name in ("stapler", "cookie_tin", "plant_pot", "cd"):
+        assert load_library_object(name).roll_axis is None, name

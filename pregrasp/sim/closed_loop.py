@@ -42,10 +42,21 @@ class ClosedLoopResult:
     notes: tuple[str, ...]  # what happened at each re-planning point
 
 
-def table_pose_of(object_qpos: np.ndarray) -> TablePose | None:
+def table_pose_of(object_qpos: np.ndarray, roll_axis: int | None = None) -> TablePose | None:
     """The table pose (x, y, yaw) of an object lying upright; None when it is tilted more than
-    `MAX_TILT_RAD` (yaw of the rotation q = (w, x, y, z): atan2(2(wz + xy), 1 − 2(y² + z²)))."""
+    `MAX_TILT_RAD` (yaw of the rotation q = (w, x, y, z): atan2(2(wz + xy), 1 − 2(y² + z²))).
+
+    An object that is a body of revolution about its horizontal `roll_axis` (0: x, 1: y;
+    `ObjectModel.roll_axis`) may have rolled about it: it lies the way the planner assumes when
+    that axis is level, and its yaw is the axis' heading (minus the axis' own, 90° for y)."""
     w, x, y, z = (float(v) for v in object_qpos[3:7] / np.linalg.norm(object_qpos[3:7]))
+    if roll_axis is not None:
+        rot = np.zeros(9)
+        mujoco.mju_quat2Mat(rot, np.array([w, x, y, z]))
+        axis = rot.reshape(3, 3)[:, roll_axis]
+        if abs(math.asin(max(-1.0, min(1.0, float(axis[2]))))) > MAX_TILT_RAD:
+            return None
+        return TablePose(float(object_qpos[0]), float(object_qpos[1]), math.atan2(axis[1], axis[0]) - roll_axis * math.pi / 2)
     up_z = 1.0 - 2.0 * (x * x + y * y)  # world z of the body's z axis
     if math.acos(max(-1.0, min(1.0, up_z))) > MAX_TILT_RAD:
         return None
@@ -70,7 +81,7 @@ def execute_closed_loop(scene: Scene, plan: Plan, planner: Planner, disturbance:
             nudge(data)
         if len(replans) >= max_replans:
             return None
-        pose = table_pose_of(data.qpos[scene.object_qpos])
+        pose = table_pose_of(data.qpos[scene.object_qpos], scene.object.roll_axis)
         if pose is None:
             notes.append("after a slide the object is tilted: the rest of the plan goes on unchanged")
             return None

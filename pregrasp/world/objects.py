@@ -107,6 +107,9 @@ def freeze(mesh: trimesh.Trimesh) -> FrozenTrimesh:
     return frozen
 
 
+ROLL_TOLERANCE = 1e-3  # m: a part turned about an axis of revolution stays this close to itself (a 64-gon of 33 mm: 0.04 mm)
+
+
 @dataclass(frozen=True, eq=False)
 class ObjectModel:
     """An object to plan for: mesh and collision parts in the object frame (metres), mass in kg.
@@ -138,6 +141,33 @@ class ObjectModel:
         """(3,) bounding-box size in the object frame, metres."""
         bounds = self.mesh.bounds
         return np.array(bounds[1] - bounds[0], dtype=float)
+
+    @functools.cached_property
+    def roll_axis(self) -> int | None:
+        """The horizontal object axis (0: x, 1: y) through the origin about which the collision
+        parts are bodies of revolution (a bat, a bottle lying on its side), or None. Such an
+        object rolls as it is pushed, and rolled about that axis it is the same object lying the
+        same way. Test: turned about the axis by angles that no polygon's sections repeat, every
+        vertex of a part stays within `ROLL_TOLERANCE` outside the part's faces."""
+        from scipy.spatial import ConvexHull
+
+        hulls = [ConvexHull(np.asarray(part.vertices, dtype=float)).equations for part in self.convex_parts]
+        for axis in (0, 1):
+            i, j = [k for k in range(3) if k != axis]
+            symmetric = True
+            for angle in (0.7, 1.9, 2.9):
+                c, s = math.cos(angle), math.sin(angle)
+                for part, planes in zip(self.convex_parts, hulls):
+                    v = np.array(part.vertices, dtype=float)
+                    v[:, i], v[:, j] = c * v[:, i] - s * v[:, j], s * v[:, i] + c * v[:, j]
+                    if float(np.max(v @ planes[:, :3].T + planes[:, 3])) > ROLL_TOLERANCE:
+                        symmetric = False
+                        break
+                if not symmetric:
+                    break
+            if symmetric:
+                return axis
+        return None
 
 
 # --------------------------------------------------------------------------------------------
