@@ -325,13 +325,6 @@ class Planner:
             return self._physics_verdicts[key]
         if self.physics_checks_used >= cfg.physics_checks:
             return "physics check budget used up"
-        self.physics_checks_used += 1
-        self.stats["physics_checks"] = self.physics_checks_used
-        self._physics_verdicts[key] = why = self._physics_lift(hands, object_pose)
-        return why
-
-    def _physics_lift(self, hands: Sequence[HandGrasp], object_pose: TablePose) -> str | None:
-        cfg = self.config
         builder = _TrajectoryBuilder(self, 0)
         for h in hands:
             builder.state.update(builder._ik_joint_values(h.side, h.approach_arm_q))
@@ -339,8 +332,16 @@ class Planner:
         initial = np.array([builder.state[n] for n in self._names])
         try:
             builder.grasp_tail(hands, object_pose)  # the plan's own last phases
-        except PlanningFailure:
+        except PlanningFailure:  # kinematics alone rules it out: no physics check spent on it
+            self._physics_verdicts[key] = "cannot lift (IK)"
             return "cannot lift (IK)"
+        self.physics_checks_used += 1
+        self.stats["physics_checks"] = self.physics_checks_used
+        self._physics_verdicts[key] = why = self._physics_lift(builder, initial, hands, object_pose)
+        return why
+
+    def _physics_lift(self, builder: _TrajectoryBuilder, initial: np.ndarray, hands: Sequence[HandGrasp], object_pose: TablePose) -> str | None:
+        cfg = self.config
         phases = [Phase(p.name, p.kind, p.trajectory, hands[0].side) for p in builder.phases]
         record = execute(self.scene, phases, initial, object_pose, settle_s=0.02, hold_s=cfg.physics_hold_s, disturbance=None)
         rise = float(record.hold.object_final[2] - record.rest_pose[2])

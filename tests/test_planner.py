@@ -61,6 +61,24 @@ def test_cd_mid_table_has_no_direct_grasp(cd_planner):
     assert direct.phases == ()
 
 
+def test_a_grasp_the_arm_cannot_lift_spends_no_physics_check(cd_planner, monkeypatch):
+    import pregrasp.planner as planner_module
+    from pregrasp.grasp.search import HandGrasp
+    from pregrasp.world.kinematics import Pose
+
+    def cannot_lift(self, hands, object_pose):
+        raise planner_module.PlanningFailure("the right arm cannot lift the object 0.13 m")
+
+    monkeypatch.setattr(planner_module._TrajectoryBuilder, "grasp_tail", cannot_lift)
+    planner = cd_planner
+    planner.physics_checks_used, planner._physics_verdicts, planner.stats = 0, {}, {}
+    home = dict(zip(planner.scene.joint_names, planner.home))
+    q = tuple(home[j] for j in planner.robot.ik_joints("right"))
+    hand = HandGrasp("right", Pose(np.zeros(3), np.eye(3)), Pose(np.zeros(3), np.eye(3)), q, q, {}, {})
+    assert planner._physics_check((hand,), CD_MID_TABLE) == "cannot lift (IK)"
+    assert planner.physics_checks_used == 0  # the plan's physics checks are kept for grasps the arm can lift
+
+
 def test_box_already_in_its_region_is_not_slid():
     planner = Planner(scene_for(load_library_object("stapler")), load_database())
     bounds = planner._regions(planner._category(), TablePose(0.5, -0.35, 0.0))["slide_to_right_shoulder"]
