@@ -29,6 +29,13 @@ from pregrasp.world.scene import OBJECT_BODY
 _SPHERES_PER_CAPSULE = 5
 
 
+def face_planes(vertices: np.ndarray) -> np.ndarray:
+    """The distinct face planes (A | b, |A| = 1, A x + b ≤ 0 inside) of the convex hull of
+    `vertices`: Qhull gives one per triangle, so a planar face split into triangles repeats its
+    plane (a box: 12 rows, 6 planes)."""
+    return np.unique(np.round(ConvexHull(vertices).equations, 9), axis=0)
+
+
 class HandShell:
     """Inner points of one hand's collision geoms in its palm frame (module docstring)."""
 
@@ -83,7 +90,7 @@ class ObstacleShell:
             mujoco.mju_quat2Mat(rot, m.geom_quat[g])
             in_body = verts @ rot.reshape(3, 3).T + m.geom_pos[g]
             try:
-                self._parts.append(ConvexHull(in_body).equations)
+                self._parts.append(face_planes(in_body))
             except Exception:  # a degenerate part (flat or too few vertices) is skipped: lower bound
                 continue
         self._body = body

@@ -40,7 +40,7 @@ from scipy.spatial import ConvexHull
 from pregrasp.grasp.closing import close_fingers
 from pregrasp.knowledge.schema import GraspType
 from pregrasp.grasp.contacts import GraspContact, carries_weight, grasp_contacts, grasp_epsilon
-from pregrasp.grasp.hand_shell import HandShell, ObstacleShell
+from pregrasp.grasp.hand_shell import HandShell, ObstacleShell, face_planes
 from pregrasp.world.kinematics import Pose, SceneQuery, arm_ik, finger_chains, set_hand
 from pregrasp.world.scene import OBJECT_BODY, TablePose, yaw_rotation
 
@@ -152,53 +152,63 @@ def palm_rotation(normal: np.ndarray, finger_direction: np.ndarray) -> np.ndarra
     return np.column_stack([np.cross(y, z), y, z])
 
 
-def _part_planes(parts: Sequence, rot: np.ndarray, centre: np.ndarray) -> list[np.ndarray]:
-    """Each convex collision part's faces in the world, rows (A, b) with |A| = 1 and A x + b ≤ 0
-    inside, for the object turned by `rot` about `centre`."""
-    return [ConvexHull(np.asarray(part.vertices) @ rot.T + centre).equations for part in parts]
+@dataclass(frozen=True)
+class _Polytopes:
+    """Convex polytopes {x : A x + b ≤ 0} (rows of A unit normals), their face rows stacked:
+    polytope k owns the rows from `starts[k]` to the next start."""
+
+    planes: np.ndarray  # (faces, 4): A | b
+    starts: np.ndarray  # (polytopes,)
 
 
-def _line_intervals(planes: np.ndarray, points: np.ndarray, d: np.ndarray, radii: np.ndarray | float = 0.0) -> tuple[np.ndarray, np.ndarray]:
-    """Where the lines p + t·d (one per row of `points`) run inside the convex polytope of
-    `planes` grown by `radii`: A(p + t d) + b ≤ r for every face, an interval [lo, hi] of t per
-    line (lo > hi: the line misses it)."""
-    normals, offsets = planes[:, :3], planes[:, 3]
+def _part_planes(parts: Sequence, rot: np.ndarray, centre: np.ndarray) -> _Polytopes:
+    """Each convex collision part's faces in the world, for the object turned by `rot` about `centre`."""
+    equations = [face_planes(np.asarray(part.vertices) @ rot.T + centre) for part in parts]
+    return _Polytopes(np.concatenate(equations), np.cumsum([0] + [len(e) for e in equations[:-1]]))
+
+
+def _line_intervals(parts: _Polytopes, points: np.ndarray, d: np.ndarray, radii: np.ndarray | float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """Where the lines p + t·d (one per row of `points`) run inside each polytope grown by
+    `radii`: A(p + t d) + b ≤ r for every face, an interval [lo, hi] of t per line and polytope,
+    arrays (points, polytopes) (lo > hi: the line misses it)."""
+    normals, offsets = parts.planes[:, :3], parts.planes[:, 3]
     s = points @ normals.T + offsets[None, :] - np.broadcast_to(np.asarray(radii, dtype=float), (len(points),))[:, None]
     a = np.broadcast_to(normals @ d, s.shape)
     with np.errstate(divide="ignore", invalid="ignore"):
         t = -s / a
-        hi = np.where(a > 1e-12, t, math.inf).min(axis=1)
-        lo = np.where(a < -1e-12, t, -math.inf).max(axis=1)
-    outside = np.any((np.abs(a) <= 1e-12) & (s > 0.0), axis=1)
+        hi = np.minimum.reduceat(np.where(a > 1e-12, t, math.inf), parts.starts, axis=1)
+        lo = np.maximum.reduceat(np.where(a < -1e-12, t, -math.inf), parts.starts, axis=1)
+    outside = np.logical_or.reduceat((np.abs(a) <= 1e-12) & (s > 0.0), parts.starts, axis=1)
     return np.where(outside, math.inf, lo), np.where(outside, -math.inf, hi)
 
 
-def _chords(parts: Sequence[np.ndarray], centre: np.ndarray, n: np.ndarray, lateral: Sequence[tuple[np.ndarray, tuple[float, float]]]) -> dict[tuple[float, float], tuple[float, float]]:
+def _chords(parts: _Polytopes, centre: np.ndarray, n: np.ndarray, lateral: Sequence[tuple[np.ndarray, tuple[float, float]]]) -> dict[tuple[float, float], tuple[float, float]]:
     """Where the line through each lateral point (about `centre`) along the side normal `n` enters
     and leaves the object's collision parts (`_part_planes`): {key: (entry, exit)} as coordinates
     along n from the centre, entry the larger; points that miss the object are left out (a grasp
     centre there would close on air). The parts, not the hull: a tapered handle is thinner than
     the hull's cone from knob to barrel."""
     points = centre + np.array([p for p, _ in lateral]).reshape(-1, 3)
-    entry, leave = np.full(len(points), -math.inf), np.full(len(points), math.inf)
-    for planes in parts:
-        lo, hi = _line_intervals(planes, points, n)
-        hit = lo <= hi
-        entry = np.where(hit, np.maximum(entry, hi), entry)
-        leave = np.where(hit, np.minimum(leave, lo), leave)
+    lo, hi = _line_intervals(parts, points, n)
+    hit = lo <= hi
+    entry = np.where(hit, hi, -math.inf).max(axis=1)
+    leave = np.where(hit, lo, math.inf).min(axis=1)
     return {key: (float(entry[k]), float(leave[k])) for k, (_, key) in enumerate(lateral) if entry[k] > -math.inf}
 
 
-def _exit_shift(parts: Sequence[np.ndarray], points: np.ndarray, radii: np.ndarray, u: np.ndarray) -> float:
+def _exit_shift(parts: _Polytopes, points: np.ndarray, radii: np.ndarray, u: np.ndarray) -> float:
     """The least shift δ such that every sphere (centres `points`, `radii`) moved by −δ·u lies
     outside every collision part: the upper end, over spheres and parts, of the interval of δ in
     which the line p − δu runs inside the part grown by the radius; −inf when none meets a part."""
-    shift = -math.inf
-    for planes in parts:
-        lo, hi = _line_intervals(planes, points, -u, radii)
-        if np.any(lo <= hi):
-            shift = max(shift, float(hi[lo <= hi].max()))
-    return shift
+    return float(_exit_shifts(parts, np.asarray(points)[None], radii, u)[0])
+
+
+def _exit_shifts(parts: _Polytopes, points: np.ndarray, radii: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """`_exit_shift` for each of several placements of the same spheres: `points` (placements,
+    spheres, 3) → (placements,)."""
+    count, spheres = points.shape[:2]
+    lo, hi = _line_intervals(parts, points.reshape(-1, 3), -u, np.tile(np.asarray(radii, dtype=float), count))
+    return np.where(lo <= hi, hi, -math.inf).reshape(count, -1).max(axis=1)
 
 
 class GraspSearch:
@@ -390,24 +400,27 @@ class GraspSearch:
                                 if palm is not None:
                                     poses.append((-natural + 0.01 * abs(o2) - cfg.edge_depth_weight * share, Pose(palm, palm_rot)))
                         continue
-                    for inward in cfg.inward:
-                        for (o1, o2), (near, far) in chords.items():
-                            # `inward` of the object's own chord along n at this lateral point (a
-                            # tapered handle is thinner than the barrel that sets the support)
-                            target = centre + (c1 + o1 * span1) * e1 + (c2 + o2 * span2) * e2 + (near - inward * (near - far)) * n
-                            palm = target - palm_rot @ grasp_centre
-                            # along the closing axis, the open thumb must clear the object and the
-                            # closed thumb reach it: a thumb that does not open (it waits at the
-                            # object's side while the fingers close) goes to the local surface
-                            u = palm_rot @ closing
-                            cleared = _exit_shift(parts, palm + open_thumb @ palm_rot.T, open_radii, u)
-                            reached = _exit_shift(parts, palm + closed_thumb @ palm_rot.T, closed_radii, u)
-                            shift = max(cleared, min(0.0, reached))
-                            if math.isfinite(shift):
-                                palm = palm - shift * u
-                            if palm[2] < self.scene.table.top_z + 0.01 and not self._beyond_table_edge(palm):
-                                continue  # the palm would be inside the table
-                            poses.append((-natural + 0.01 * (abs(o1) + abs(o2)) + 0.02 * inward, Pose(palm, palm_rot)))
+                    # `inward` of the object's own chord along n at each lateral point (a tapered
+                    # handle is thinner than the barrel that sets the support)
+                    keys = [(inward, o1, o2) for inward in cfg.inward for (o1, o2) in chords]
+                    if not keys:
+                        continue
+                    targets = np.array([centre + (c1 + o1 * span1) * e1 + (c2 + o2 * span2) * e2 + (near - inward * (near - far)) * n
+                                        for inward in cfg.inward for (o1, o2), (near, far) in chords.items()])
+                    palms = targets - palm_rot @ grasp_centre
+                    # along the closing axis, the open thumb must clear the object and the closed
+                    # thumb reach it: a thumb that does not open (it waits at the object's side
+                    # while the fingers close) goes to the local surface
+                    u = palm_rot @ closing
+                    cleared = _exit_shifts(parts, palms[:, None, :] + (open_thumb @ palm_rot.T)[None], open_radii, u)
+                    reached = _exit_shifts(parts, palms[:, None, :] + (closed_thumb @ palm_rot.T)[None], closed_radii, u)
+                    shifts = np.maximum(cleared, np.minimum(0.0, reached))
+                    for (inward, o1, o2), palm, shift in zip(keys, palms, shifts):
+                        if math.isfinite(shift):
+                            palm = palm - shift * u
+                        if palm[2] < self.scene.table.top_z + 0.01 and not self._beyond_table_edge(palm):
+                            continue  # the palm would be inside the table
+                        poses.append((-natural + 0.01 * (abs(o1) + abs(o2)) + 0.02 * inward, Pose(palm, palm_rot)))
         poses.sort(key=lambda item: item[0])
         return [p for _, p in poses]
 
