@@ -289,6 +289,11 @@ class Planner:
         fitting = [g for g in grasp_types if self._fits(g, pose)]
         self.stats["grasp_types_pruned"] = self.stats.get("grasp_types_pruned", 0) + len(grasp_types) - len(fitting)
         grasp_types = fitting
+        if self.scene.object.roll_axis is not None:
+            # a body of revolution lying on its side rolls out of a pinch (its contacts on either
+            # side move apart tangentially as the fingers give under the load); a power grasp
+            # rests the palm on it and curls the fingers under it: those first
+            grasp_types = sorted(grasp_types, key=lambda g: g.palm_hold is None)
         for grasp_type in grasp_types:
             if not set(grasp_type.hand_names) <= set(self.robot.sides):
                 continue

@@ -79,3 +79,38 @@ def test_the_bat_is_grasped_from_above_and_lifted_in_physics(bat_planner):
     assert result.success, result.reason
     assert planner.physics_checks_used >= 1
 
+
+
+BAT_TURNED = TablePose(0.575, -0.387, -2.50)  # where the bat ended a slide: top_grasp's pinch rolls it out of the hand
+
+
+def test_power_wrap_candidates_rest_the_palm_on_the_bat(bat_planner):
+    scene, search = bat_planner.scene, bat_planner.grasps
+    template = template_from_grasp_type(load_database().grasp_types["power_wrap_horizontal"])
+    bat_planner.query.set_configuration(bat_planner.home, BAT_TURNED)
+    palms = search.candidates("right", template, BAT_TURNED, 1)
+    assert palms
+    rot = yaw_rotation(BAT_TURNED.yaw)
+    centre = np.array([BAT_TURNED.x, BAT_TURNED.y, scene.table.top_z + scene.object.extents[2] / 2])
+    parts = _part_planes(scene.object.convex_parts, rot, centre)
+    face = search.palm_face("right")
+    for palm in palms:
+        normal = -palm.rot[:, 1]
+        assert _exit_shift(parts, palm.pos + face @ palm.rot.T, np.zeros(len(face)), normal) == pytest.approx(0.0, abs=1e-6)
+    # the first one: fingers across the bat (they curl round it from the palm), at its centre of mass
+    assert abs(float((rot.T @ palms[0].rot[:, 2])[0])) < 1e-6
+
+
+def test_the_lying_bat_is_wrapped_first_and_lifted_in_physics(bat_planner):
+    planner, db = bat_planner, load_database()
+    planner.stats, planner.timers = {}, {"grasp": 0.0}
+    planner.grasp_candidates_used = planner.physics_checks_used = 0
+    planner._physics_verdicts = {}
+    planner.query.set_configuration(planner.home, BAT_TURNED)
+    result = planner._grasp([db.grasp_types["top_grasp"], db.grasp_types["power_wrap_horizontal"]], BAT_TURNED, 0.0)
+    assert result.success, result.reason
+    assert result.grasp_type == "power_wrap_horizontal"  # a body of revolution lying down: power grasps first
+    axis_z = planner.scene.table.top_z + planner.scene.object.extents[2] / 2
+    parts = {c.part for c in result.contacts}
+    assert "palm" in parts
+    assert any(c.part != "palm" and c.point[2] < axis_z - 0.005 for c in result.contacts)  # fingers below its middle

@@ -72,3 +72,25 @@ def test_bad_input():
         contact_wrenches(np.zeros((1, 3)), np.array([[0, 0, 1.0]]), 0.5, np.zeros(3), 0.0)
     with pytest.raises(ValueError, match=r"\(n, 3\)"):
         contact_wrenches(np.zeros((2, 3)), np.array([[0, 0, 1.0]]), 0.5, np.zeros(3), 1.0)
+
+
+def test_carries_weight_bounds_finite_limits_and_leaves_arm_borne_pushes_free():
+    from pregrasp.grasp.contacts import GraspContact, carries_weight
+    from pregrasp.world.kinematics import SceneQuery
+    from pregrasp.world.objects import load_library_object
+    from pregrasp.world.scene import TablePose, scene_for
+
+    scene = scene_for(load_library_object("stapler"))  # 0.4 kg: 3.9 N of weight
+    query = SceneQuery(scene)
+    pose = TablePose(0.5, -0.3, 0.0)
+    query.set_object(pose)
+    z = scene.table.top_z + scene.object.extents[2] / 2
+
+    def pinch(limit_a: float, limit_b: float) -> tuple[GraspContact, ...]:
+        half = scene.object.extents[1] / 2  # squeezed across its 40 mm width
+        return (GraspContact("right", "th", (0.5, -0.3 - half, z), (0.0, 1.0, 0.0), 0.0, limit_a),
+                GraspContact("right", "ff", (0.5, -0.3 + half, z), (0.0, -1.0, 0.0), 0.0, limit_b))
+
+    assert carries_weight(query, pinch(10.0, 10.0), 1.0)  # each side lifts half the weight by friction: 2 N of squeeze
+    assert not carries_weight(query, pinch(1.0, 1.0), 1.0)
+    assert carries_weight(query, pinch(np.inf, 10.0), 1.0)  # a push along the finger is the arm's: unbounded

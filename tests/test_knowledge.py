@@ -419,3 +419,14 @@ def test_grasp_type_open_configuration_is_validated_and_used(data):
     assert opened["FFJ2"] == 0.1 and opened["THJ4"] == 0.9 and opened["MFJ2"] == 0.0  # omitted joints are 0, as in c
     assert template_from_grasp_type(db.grasp_types["tripod"]).open_configurations["right"]["FFJ2"] == 0.1
     assert not template_from_grasp_type(db.grasp_types["top_grasp"]).open_configurations  # default: c scaled open
+
+
+def test_grasp_type_palm_hold_is_validated_and_used(data):
+    from pregrasp.grasp.search import template_from_grasp_type
+
+    data["grasp_types"]["power_wrap_horizontal"]["palm_hold"] = [0.05]
+    assert has(problems_of(data), "grasp_types.power_wrap_horizontal.palm_hold", "must be a list of 2 numbers (m)")
+    data["grasp_types"]["power_wrap_horizontal"]["palm_hold"] = [0.048, 0.064]
+    db = parse_database(data, source="templates.toml")
+    assert template_from_grasp_type(db.grasp_types["power_wrap_horizontal"]).palm_hold == (0.048, 0.064)
+    assert template_from_grasp_type(db.grasp_types["top_grasp"]).palm_hold is None  # a pad grasp

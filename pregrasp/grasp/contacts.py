@@ -150,8 +150,10 @@ def carries_weight(query: SceneQuery, contacts: Sequence[GraspContact], friction
     bounds_matrix = np.zeros((n, n * edges))
     for i in range(n):
         bounds_matrix[i, i * edges:(i + 1) * edges] = 1.0
+    limits = np.array([c.force_limit for c in contacts])
+    bounded = np.isfinite(limits)  # a push that loads no finger joint is carried by the arm: no row
     result = linprog(
-        c=np.ones(n * edges), A_eq=wrenches.T, b_eq=target, A_ub=bounds_matrix,
-        b_ub=np.array([c.force_limit for c in contacts]), bounds=(0, None), method="highs",
+        c=np.ones(n * edges), A_eq=wrenches.T, b_eq=target, A_ub=bounds_matrix[bounded] if bounded.any() else None,
+        b_ub=limits[bounded] if bounded.any() else None, bounds=(0, None), method="highs",
     )
     return bool(result.status == 0)

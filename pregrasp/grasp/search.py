@@ -11,7 +11,9 @@ it (the palm normal tilted from facing the side toward facing down or up, and tu
 itself), the most natural first: fingers pointing away from the shoulder. Along the closing axis
 the hand then moves so that the open thumb clears the object and the closed one reaches it: a
 thumb that stays put while the fingers close (top_grasp) waits at the object's side, whatever
-the object's width. For each candidate:
+the object's width. A power grasp (`palm_hold`) instead puts the object's middle under the palm
+at that palm-frame point and moves the hand along the palm normal until the palm rests on the
+object. For each candidate:
 
 1. the arm IK must reach the palm pose and the approach pose `clearance` back along the palm
    normal, with the arm, palm and (at the approach) the whole hand free of collisions;
@@ -64,6 +66,9 @@ class GraspTemplate:
     hand_friction: float = 1.0
     # hand -> the configuration the fingers open to before closing (default: c_g scaled open)
     open_configurations: Mapping[str, Mapping[str, float]] = field(default_factory=dict)
+    # a power grasp: the palm rests on the object, whose middle lies under the palm at (x, z) of
+    # the palm frame (m); None: the object is held between the thumb's and fingers' pads
+    palm_hold: tuple[float, float] | None = None
 
 
 @dataclass(frozen=True)
@@ -215,6 +220,7 @@ class GraspSearch:
         self.rejections: dict[str, int] = {}
         self._centres: dict[tuple[str, str], np.ndarray] = {}
         self._thumbs: dict[tuple[str, str], tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]] = {}
+        self._palm_faces: dict[str, np.ndarray] = {}
         self.seeds: dict[str, tuple[np.ndarray, ...]] = {}  # extra IK seeds per arm, tried before home
         # a last check of a kinematically stable grasp (e.g. the planner's physics check): the
         # reason it fails, or None when it passes
@@ -283,6 +289,29 @@ class GraspSearch:
             self._thumbs[key] = (out[0], out[1])
         return self._thumbs[key]
 
+    def palm_face(self, side: str) -> np.ndarray:
+        """Points (palm frame, 5 x 5 per box) on the palm side of the palm's collision boxes: the
+        face a power grasp rests on the object."""
+        if side not in self._palm_faces:
+            model, data = self.query.model, self.query.data
+            palm_body = model.body(self.robot.palm_body(side)).id
+            palm = self.query.palm_pose(side)
+            points = []
+            for geom in self._hand_geoms[side]:
+                if model.geom_bodyid[geom] != palm_body or model.geom_type[geom] != mujoco.mjtGeom.mjGEOM_BOX:
+                    continue
+                rot = palm.rot.T @ data.geom_xmat[geom].reshape(3, 3)  # box axes in the palm frame
+                half = model.geom_size[geom]
+                k = int(np.argmax(np.abs(rot[1, :])))  # the box axis along the palm's y (−normal)
+                sign = -np.sign(rot[1, k])  # its end toward −y: the palm side
+                a, b = [i for i in range(3) if i != k]
+                centre = palm.rot.T @ (data.geom_xpos[geom] - palm.pos)
+                for u in np.linspace(-1.0, 1.0, 5):
+                    for v in np.linspace(-1.0, 1.0, 5):
+                        points.append(centre + rot @ (sign * half[k] * np.eye(3)[k] + u * half[a] * np.eye(3)[a] + v * half[b] * np.eye(3)[b]))
+            self._palm_faces[side] = np.array(points).reshape(-1, 3)
+        return self._palm_faces[side]
+
     def closing_axis(self, side: str, template: GraspTemplate) -> np.ndarray:
         """Unit vector from the thumb tip to the fingers' mean tip in the palm frame (zero without
         a thumb): the line along which the template squeezes."""
@@ -333,6 +362,7 @@ class GraspSearch:
         hull = np.asarray(obj.mesh.convex_hull.vertices) @ rot.T  # object points about the centre, world axes
         parts = _part_planes(obj.convex_parts, rot, centre)
         (open_thumb, open_radii), (closed_thumb, closed_radii) = self.thumb_spheres(side, template)
+        palm_face = self.palm_face(side)
         # the centre of mass about the centre, world axes: the lateral grid is centred on it, as
         # gravity's torque about a grasp is m g times its distance from it (a bat's lies 18 cm
         # from its middle, toward the barrel)
@@ -373,8 +403,9 @@ class GraspSearch:
                     natural = float(np.dot(w, reach_dir)) + 0.3 * float(-w[2]) + (0.5 * float(np.dot(w, -n)) if side_face else 0.0)
                     if squeeze is not None:
                         # thumb and fingers close across the extent the grasp spans (a pinch of a
-                        # disc's edge: one below, the other above, not both on its rim)
-                        along = float(np.dot(palm_rot @ closing, squeeze))
+                        # disc's edge: one below, the other above, not both on its rim); in a power
+                        # grasp the fingers curl across it from the palm
+                        along = float(np.dot(w if template.palm_hold is not None else palm_rot @ closing, squeeze))
                         natural += cfg.opposition_weight * abs(along)
                     # at an edge, the digits below the plate (the thumb when the fingers close
                     # down onto it, else the fingers) reach under the overhang
@@ -387,21 +418,34 @@ class GraspSearch:
                                 if palm is not None:
                                     poses.append((-natural + 0.01 * abs(o2) - cfg.edge_depth_weight * share, Pose(palm, palm_rot)))
                         continue
-                    for inward in cfg.inward:
+                    # a power grasp holds the object's middle under the palm; other grasps close
+                    # at fractions of its depth
+                    for inward in ((0.5,) if template.palm_hold is not None else cfg.inward):
                         for (o1, o2), (near, far) in chords.items():
                             # `inward` of the object's own chord along n at this lateral point (a
                             # tapered handle is thinner than the barrel that sets the support)
                             target = centre + (c1 + o1 * span1) * e1 + (c2 + o2 * span2) * e2 + (near - inward * (near - far)) * n
-                            palm = target - palm_rot @ grasp_centre
-                            # along the closing axis, the open thumb must clear the object and the
-                            # closed thumb reach it: a thumb that does not open (it waits at the
-                            # object's side while the fingers close) goes to the local surface
-                            u = palm_rot @ closing
-                            cleared = _exit_shift(parts, palm + open_thumb @ palm_rot.T, open_radii, u)
-                            reached = _exit_shift(parts, palm + closed_thumb @ palm_rot.T, closed_radii, u)
-                            shift = max(cleared, min(0.0, reached))
-                            if math.isfinite(shift):
-                                palm = palm - shift * u
+                            if template.palm_hold is not None:
+                                # the object's middle under the palm at palm_hold, and the palm moved
+                                # along its normal until it rests on the object
+                                hold_x, hold_z = template.palm_hold
+                                palm = target - palm_rot @ np.array([hold_x, 0.0, hold_z])
+                                normal = -palm_rot[:, 1]
+                                rest = _exit_shift(parts, palm + palm_face @ palm_rot.T, np.zeros(len(palm_face)), normal)
+                                if not math.isfinite(rest):
+                                    continue  # the palm is not over the object
+                                palm = palm - rest * normal
+                            else:
+                                palm = target - palm_rot @ grasp_centre
+                                # along the closing axis, the open thumb must clear the object and
+                                # the closed thumb reach it: a thumb that does not open (it waits at
+                                # the object's side while the fingers close) goes to the local surface
+                                u = palm_rot @ closing
+                                cleared = _exit_shift(parts, palm + open_thumb @ palm_rot.T, open_radii, u)
+                                reached = _exit_shift(parts, palm + closed_thumb @ palm_rot.T, closed_radii, u)
+                                shift = max(cleared, min(0.0, reached))
+                                if math.isfinite(shift):
+                                    palm = palm - shift * u
                             if palm[2] < self.scene.table.top_z + 0.01 and not self._beyond_table_edge(palm):
                                 continue  # the palm would be inside the table
                             poses.append((-natural + 0.01 * (abs(o1) + abs(o2)) + 0.02 * inward, Pose(palm, palm_rot)))
@@ -614,4 +658,5 @@ def template_from_grasp_type(grasp_type: GraspType, hand_friction: float = 1.0) 
         approach=dict(grasp_type.approach),
         hand_friction=hand_friction,
         open_configurations={hand: dict(values) for hand, values in grasp_type.open_configurations.items()},
+        palm_hold=grasp_type.palm_hold,
     )

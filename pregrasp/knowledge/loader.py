@@ -389,7 +389,7 @@ class _Reader:
         table = self.walk.entries(data, "grasp_types")
         for name, raw in (table or {}).items():
             path = f"grasp_types.{name}"
-            t = self.walk.table(raw, path, ("description", "hands", "approach", "regions", "aperture", "source", "configuration"), ("open",))
+            t = self.walk.table(raw, path, ("description", "hands", "approach", "regions", "aperture", "source", "configuration"), ("open", "palm_hold"))
             if t is None:
                 continue
             desc = self.walk.string(t.get("description"), f"{path}.description") if "description" in t else None
@@ -418,11 +418,13 @@ class _Reader:
             if aperture is not None and not 0.0 < aperture[0] < aperture[1]:
                 self.walk.fault(f"{path}.aperture", f"[{aperture[0]:g}, {aperture[1]:g}] must satisfy 0 < min < max (m)")
                 aperture = None
-            if None in (desc, source, hands, configs, opened, approach, valid, aperture):
+            # a power grasp: where the held object's middle lies under the palm (palm frame x, z; m)
+            palm_hold = self.walk.numbers(t["palm_hold"], f"{path}.palm_hold", 2, "m") if "palm_hold" in t else ()
+            if None in (desc, source, hands, configs, opened, approach, valid, aperture, palm_hold):
                 continue
             out[name] = GraspType(name=name, description=desc, hands=hands, configurations=MappingProxyType(configs),
                                   approach=approach, regions=valid, aperture=aperture, source=source,
-                                  open_configurations=MappingProxyType(opened))
+                                  open_configurations=MappingProxyType(opened), palm_hold=palm_hold or None)
         return out
 
     def hand_configurations(self, raw: Any, path: str, hands: str) -> dict[str, Mapping[str, float]] | None:

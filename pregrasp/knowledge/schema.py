@@ -179,6 +179,9 @@ class GraspType:
     # hand -> the configuration the fingers open to before closing; hands not given open c by
     # the search's open fraction
     open_configurations: Mapping[str, Mapping[str, float]] = field(default_factory=dict)
+    # a power grasp (palm opposition): the palm rests on the object, whose middle lies under the
+    # palm at (x, z) of the palm frame (m); None: held between the digits' pads
+    palm_hold: tuple[float, float] | None = None
 
     @property
     def hand_names(self) -> tuple[str, ...]:

@@ -41,6 +41,8 @@ def _grasp(g: GraspType) -> dict[str, Any]:
                            "configuration": {h: dict(c) for h, c in g.configurations.items()}}
     if g.open_configurations:
         out["open"] = {h: dict(c) for h, c in g.open_configurations.items()}
+    if g.palm_hold is not None:
+        out["palm_hold"] = list(g.palm_hold)
     return out
 
 
