@@ -19,6 +19,13 @@ order, each with its own time cap, until one gives a stable, reachable, collisio
 
 Arm motions between the phases are planned with RRT-Connect (`pregrasp.motion`) and every
 phase is a joint trajectory of the acting arm(s) and hand(s) at a fixed dt.
+
+Physics (`PlannerConfig.physics_check`): the kinematic model assumes the object moves rigidly
+with the fingers. Each stable grasp is also closed and lifted in MuJoCo (`_physics_check`), and
+a slide that ends in a grasp is played in MuJoCo from the plan's start (`_physics_slides`): the
+grasp is planned where the object lands there, and a slide that falls short of F is aimed past
+its target by the shortfall (`_landed`). A plan's `final_pose` is therefore where execution
+leaves the object, not where the kinematic slide put it.
 """
 
 from __future__ import annotations
@@ -43,9 +50,10 @@ from pregrasp.motion.plan import plan_motion
 from pregrasp.motion.timing import acceleration_limits, time_parametrize, velocity_limits
 from pregrasp.motion.trajectory import JointTrajectory
 from pregrasp.plan import Plan, PlanPhase
-from pregrasp.sim.execute import Phase, execute
+from pregrasp.sim.execute import ExecutionRecord, Phase, execute
+from pregrasp.sim.judge import Rectangle, judge
 from pregrasp.world.kinematics import Pose, SceneQuery, arm_ik, finger_chains
-from pregrasp.world.scene import Scene, TablePose
+from pregrasp.world.scene import Scene, TablePose, table_pose_of
 
 STRATEGIES = ("pregrasp", "direct")
 
@@ -75,10 +83,27 @@ class PlannerConfig:
     physics_checks: int = 8  # grasps checked in physics per plan at most (a count: repeatable)
     physics_rise: float = 0.8  # the check passes when the object rose this fraction of `lift_height` and stayed up
     physics_hold_s: float = 0.5  # s the check holds the object after the lift
+    physics_slides: int = 6  # slides executed in physics per plan at most (with `physics_check`)
+    slide_corrections: int = 2  # a slide that falls short in physics is aimed past its target by the shortfall this often
+
+
+Performed = tuple[AdaptedPreshape, SlidePlan, TablePose]
+"""A slide of a plan: the adapted preshape, the slide, and where the object lies after it (the
+physics prediction with `physics_check`, else the slide's end)."""
 
 
 class PlanningFailure(Exception):
     """Raised inside the planner to end a branch with a reason."""
+
+
+class FellShort(PlanningFailure):
+    """A slide that leaves the object outside F in physics: a partial manipulation (§4.2) that
+    ends at `landed`."""
+
+    def __init__(self, reason: str, slide: SlidePlan, landed: TablePose):
+        super().__init__(reason)
+        self.slide = slide
+        self.landed = landed
 
 
 class Planner:
@@ -96,12 +121,14 @@ class Planner:
         if config.physics_check:
             self.grasps.validate = self._physics_check
         self.physics_checks_used = 0
+        self.physics_slides_used = 0
         self.anchors = scene_anchors(scene)
         self.settle_s = _servo_settle_time(scene, self.robot)  # robot properties, read from the model once
         self.servo_speed = _servo_speed_limits(scene, self.robot)
         self.home = scene.home_configuration()
         self.start = self.home  # where the robot starts the plan being made (`plan`)
         self._physics_verdicts: dict[tuple, str | None] = {}
+        self._physics_landings: dict[tuple, ExecutionRecord | str] = {}
         self._names = list(scene.joint_names)
 
     # ------------------------------------------------------------------------------------------
@@ -119,7 +146,9 @@ class Planner:
         self.stats: dict[str, int] = {}
         self.grasp_candidates_used = 0
         self.physics_checks_used = 0
+        self.physics_slides_used = 0
         self._physics_verdicts: dict[tuple, str | None] = {}
+        self._physics_landings: dict[tuple, ExecutionRecord | str] = {}
         self.grasps.rejections.clear()
         rng = np.random.default_rng(seed)
         try:
@@ -171,7 +200,7 @@ class Planner:
                         continue
                 failures.append(f"in {region} already but {grasp.reason}")
         current = pose
-        performed: list[tuple[AdaptedPreshape, SlidePlan]] = []  # slides already made before a restart
+        performed: list[Performed] = []  # slides already made before a restart
         for restart in range(self.config.restarts + 1):
             adaptation = self._timed("pregrasp", adapt_preshapes, self.scene, current,
                                      category_inputs(self.db, category, self.scene, current), adapter=self.adapter)
@@ -214,16 +243,22 @@ class Planner:
                                 best_partial = (q_m, slide, adapted)
                             failures.append(f"{adapted.name}/{manipulation.name}: {slide.reason}")
                             break
-                        # the arm is at the object after the slide: its end pose seeds the grasp IK
-                        self.grasps.seeds = {s: (path[-1],) for s, path in slide.arm_paths.items()}
-                        grasp = self._grasp(types, slide.target, started)
-                        self.grasps.seeds = {}
+                        grasp = self._grasp_after(types, slide, slide.target, started)
                         if grasp.success:
                             try:
-                                return self._build(pose, slide.target, [*performed, (adapted, slide)], preshape.name, grasp, category,
+                                landed = slide.target
+                                if self.config.physics_check:  # where physics puts the object, not where the slide aimed
+                                    slide, landed, grasp = self._landed(pose, performed, adapted, current, slide, grasp, types, bounds,
+                                                                        seed, started)
+                                return self._build(pose, landed, [*performed, (adapted, slide, landed)], preshape.name, grasp, category,
                                                    manipulation.name, bounds, "pregrasp", seed, started)
-                            except PlanningFailure as failure:  # the arm motions between the phases failed: go on searching
+                            except PlanningFailure as failure:  # the arm motions or the slide in physics failed: go on searching
                                 failures.append(f"{adapted.name}/{manipulation.name}: {failure}")
+                                if isinstance(failure, FellShort):  # a partial manipulation by Q_m (eq. 8)
+                                    q_m = manipulation_score(bounds.distance(failure.landed.x, failure.landed.y), 0.0, False,
+                                                             ManipulationWeights(*self.db.rating.beta))
+                                    if best_partial is None or q_m > best_partial[0]:
+                                        best_partial = (q_m, failure.slide, adapted)
                                 continue
                         failures.append(f"{adapted.name}/{manipulation.name}: slid, but {grasp.reason}")
                         # a slide that reached F is the best manipulation by Q_m (d = 0, no violation):
@@ -239,10 +274,16 @@ class Planner:
             if best_partial is None or restart == self.config.restarts:
                 break
             reached = best_partial[1].reached
+            if self.config.physics_check:  # the next slide starts where physics leaves the object
+                try:
+                    _, reached = self._physics_slides(pose, [*performed, (best_partial[2], best_partial[1], reached)], seed)
+                except PlanningFailure as failure:
+                    failures.append(f"{best_partial[2].name}: the partial slide, but {failure}")
+                    break
             if np.hypot(reached.x - current.x, reached.y - current.y) < 0.01:
                 break
             self.stats["restarts"] = self.stats.get("restarts", 0) + 1
-            performed.append((best_partial[2], best_partial[1]))
+            performed.append((best_partial[2], best_partial[1], reached))
             current = reached
         raise PlanningFailure("; ".join(dict.fromkeys(failures))[:2000] or "no plan")
 
@@ -264,11 +305,120 @@ class Planner:
             reasons.append(f"{types[i].name}: {grasp.reason}")
         raise PlanningFailure("no stable, reachable, collision-free grasp: " + "; ".join(reasons))
 
-    def _slide(self, adapted: AdaptedPreshape, pose: TablePose, bounds: RegionBounds, rng: np.random.Generator) -> SlidePlan:
+    def _slide(self, adapted: AdaptedPreshape, pose: TablePose, bounds: RegionBounds, rng: np.random.Generator | None,
+               target: TablePose | None = None, lag: Sequence[float] = (0.0, 0.0)) -> SlidePlan:
+        """A slide of the object from `pose` into `bounds` (seeded targets), or toward `target`
+        with the object expected to trail the hand by `lag`."""
         self.query.set_configuration(self.home, pose)
         sides = [h.side for h in adapted.hands]
-        return self.slider.plan(sides, {h.side: np.asarray(h.arm_q) for h in adapted.hands}, {h.side: dict(h.hand_q) for h in adapted.hands},
-                                pose, bounds, rng)
+        arm_q = {h.side: np.asarray(h.arm_q) for h in adapted.hands}
+        hand_q = {h.side: dict(h.hand_q) for h in adapted.hands}
+        if target is not None:
+            return self.slider.plan_to(sides, arm_q, hand_q, pose, target, lag)
+        return self.slider.plan(sides, arm_q, hand_q, pose, bounds, rng)
+
+    def _grasp_after(self, types: Sequence, slide: SlidePlan, pose: TablePose, started: float) -> GraspResult:
+        """The final grasp search at `pose` after `slide`: the arm is at the object after the
+        slide, so its end pose seeds the grasp IK."""
+        self.grasps.seeds = {s: (path[-1],) for s, path in slide.arm_paths.items()}
+        try:
+            return self._grasp(types, pose, started)
+        finally:
+            self.grasps.seeds = {}
+
+    def _physics_slides(self, start_pose: TablePose, slides: Sequence[Performed], seed: int,
+                        region: RegionBounds | None = None) -> tuple[bool, TablePose]:
+        """Execute the plan's slide phases (`_TrajectoryBuilder.slide_phases`) in physics, from the
+        plan's start configuration and `start_pose`, as `pregrasp.sim` will: (whether the last
+        slide ended in `region` the way the judge reads it — centre inside, still on the table —,
+        the object's pose after the hand's retreat). Raises `PlanningFailure` when the object no
+        longer lies upright on the table.
+        The kinematic slide assumes the object moves rigidly with the hand; in physics the pads
+        creep under the drag (MuJoCo's soft friction: slip speed grows with the tangential
+        force, a 0.45 kg tin pulled by its lid lagged 8 cm over 50 cm), the fingers bend back,
+        the arm lags, and making and breaking contact pushes the object."""
+        key = (start_pose, tuple(l for _, _, l in slides[:-1]),
+               *((a.name, s.object_poses[0], s.target, s.reached, s.lag, *(tuple(np.round(p[-1], 6)) for p in s.arm_paths.values()))
+                 for a, s, _ in slides))
+        if key not in self._physics_landings:  # the same slide again (the §4.6 attempts may pick the same target)
+            try:
+                self._physics_landings[key] = self._play_slides(start_pose, slides, seed)
+            except PlanningFailure as failure:
+                self._physics_landings[key] = str(failure)
+        record = self._physics_landings[key]
+        if isinstance(record, str):
+            raise PlanningFailure(record)
+        ended_in = judge(record, Rectangle(region.x_min, region.x_max, region.y_min, region.y_max) if region else None).slide_ok
+        landed = table_pose_of(record.phases[-1].object_final)
+        if landed is None:
+            raise PlanningFailure("in physics the slide tipped the object over")
+        return bool(ended_in), landed
+
+    def _play_slides(self, start_pose: TablePose, slides: Sequence[Performed], seed: int) -> ExecutionRecord:
+        """The slide phases executed in physics (`_physics_slides`)."""
+        if self.physics_slides_used >= self.config.physics_slides:
+            raise PlanningFailure("the plan's budget of slides in physics is used up")
+        builder = _TrajectoryBuilder(self, seed)
+        builder.slide_phases(start_pose, slides)
+        self.physics_slides_used += 1
+        self.stats["physics_slides"] = self.physics_slides_used
+        phases = [Phase(p.name, p.kind, p.trajectory) for p in builder.phases]
+        return self._timed("pregrasp", execute, self.scene, phases, self.start, start_pose, hold_s=0.0, disturbance=None)
+
+    def _landed(self, start_pose: TablePose, performed: Sequence[Performed], adapted: AdaptedPreshape, current: TablePose,
+                slide: SlidePlan, grasp: GraspResult, types: Sequence, bounds: RegionBounds, seed: int,
+                started: float) -> tuple[SlidePlan, TablePose, GraspResult]:
+        """The slide as physics plays it (`_physics_slides`): the slide, where it leaves the object,
+        and a grasp that lifts the object there. The grasp found at the slide's goal g is checked
+        in physics where the object landed (l). When the object falls short of F or that grasp
+        does not lift it there, the slide is aimed past its target by the shortfall
+        (`_aimed`), up to `slide_corrections` times; at last the grasp is searched anew at the
+        landing in F nearest to g. Raises `PlanningFailure` when no landing in F gives a grasp,
+        `FellShort` (a partial manipulation, §4.2) when none lies in F."""
+        goal = slide.target
+        landings: list[tuple[float, SlidePlan, TablePose]] = []
+        ended_in, landed = self._physics_slides(start_pose, [*performed, (adapted, slide, goal)], seed, bounds)
+        nearest: tuple[float, SlidePlan, TablePose] | None = None  # the landing nearest to F
+        for k in range(self.config.slide_corrections + 1):
+            if nearest is None or bounds.distance(landed.x, landed.y) < nearest[0]:
+                nearest = (bounds.distance(landed.x, landed.y), slide, landed)
+            if ended_in and bounds.contains(landed.x, landed.y):
+                if self._physics_check(grasp.hands, landed) is None:
+                    return slide, landed, grasp
+                landings.append((float(np.hypot(landed.x - goal.x, landed.y - goal.y)), slide, landed))
+            if k == self.config.slide_corrections:
+                break
+            aimed = self._aimed(start_pose, performed, adapted, current, slide, goal, landed, bounds, seed)
+            if aimed is None:
+                break
+            slide, ended_in, landed = aimed
+        if landings:
+            _, slide, landed = min(landings, key=lambda item: item[0])
+            found = self._grasp_after(types, slide, landed, started)
+            if found.success:
+                return slide, landed, found
+            raise PlanningFailure(f"in physics the slide leaves the object at ({landed.x:.3f}, {landed.y:.3f}), and there {found.reason}")
+        _, slide, landed = nearest
+        raise FellShort(f"in physics the slide leaves the object at ({landed.x:.3f}, {landed.y:.3f}), outside the final region", slide, landed)
+
+    def _aimed(self, start_pose: TablePose, performed: Sequence[Performed], adapted: AdaptedPreshape, current: TablePose,
+               slide: SlidePlan, goal: TablePose, landed: TablePose, bounds: RegionBounds,
+               seed: int) -> tuple[SlidePlan, bool, TablePose] | None:
+        """The slide aimed past its target t by the shortfall, t' = t + (g − l) (a fixed-point
+        iteration on the physical landing l of the goal g), or by half of it when the arm cannot
+        make that slide or retreat from it; with its outcome in physics (`_physics_slides`).
+        None when neither can be made."""
+        for step in (1.0, 0.5):
+            aim = TablePose(slide.target.x + step * (goal.x - landed.x), slide.target.y + step * (goal.y - landed.y), slide.target.yaw)
+            lag = (aim.x - goal.x, aim.y - goal.y)  # where the object is expected to trail the hand
+            again = self._slide(adapted, current, bounds, None, target=aim, lag=lag)
+            if not again.success:
+                continue
+            try:
+                return (again, *self._physics_slides(start_pose, [*performed, (adapted, again, goal)], seed, bounds))
+            except PlanningFailure:
+                continue
+        return None
 
     def _fits(self, grasp_type, pose: TablePose) -> bool:
         """Whether the object's extent across the grasp lies in the grasp type's aperture (±20 %).
@@ -360,7 +510,7 @@ class Planner:
             timings_s={**self.timers, "total": total}, stats={**self.stats, "grasp_rejections": dict(self.grasps.rejections)},
         )
 
-    def _build(self, start_pose: TablePose, grasp_pose: TablePose, slides: Sequence[tuple[AdaptedPreshape, SlidePlan]],
+    def _build(self, start_pose: TablePose, grasp_pose: TablePose, slides: Sequence[Performed],
                preshape: str | None, grasp: GraspResult, category: ObjectCategory | None, manipulation: str | None,
                bounds: RegionBounds | None, strategy: str, seed: int, started: float) -> Plan:
         t0 = time.perf_counter()
@@ -499,12 +649,27 @@ class _TrajectoryBuilder:
         return dict(zip(self.robot.ik_joints(side), map(float, q)))
 
     # -- the phases
-    def build(self, start_pose: TablePose, slides: Sequence[tuple[AdaptedPreshape, SlidePlan]], grasp: GraspResult,
-              grasp_pose: TablePose) -> list[PlanPhase]:
-        """Phases for the slides performed in order (more than one after a §4.2 restart), then the grasp."""
+    def build(self, start_pose: TablePose, slides: Sequence[Performed], grasp: GraspResult, grasp_pose: TablePose) -> list[PlanPhase]:
+        """Phases for the slides performed in order (more than one after a §4.2 restart), then the
+        grasp of the object lying at `grasp_pose`."""
+        self.slide_phases(start_pose, slides)
+        sides = [h.side for h in grasp.hands]
+        names = self._joints(sides)
+        opened = {k: v for h in grasp.hands for k, v in h.open_hand_q.items()}
+        approach_q = {k: v for h in grasp.hands for k, v in self._ik_joint_values(h.side, h.approach_arm_q).items()}
+        self._planned("to grasp", "move", names, {**opened, **approach_q}, grasp_pose)
+        self._dwell("arrive at grasp approach", "move", names)
+        self.grasp_tail(grasp.hands, grasp_pose)
+        return self.phases
+
+    def slide_phases(self, start_pose: TablePose, slides: Sequence[Performed]) -> None:
+        """Per slide: shape the preshape, approach, reach the object, press, slide, release and
+        retreat. Each slide starts where the one before left the object (its `landed` pose); the
+        retreat is checked against where the slide expects the object (`SlidePlan.expected_end`:
+        the same in planning, in its physics prediction and in the plan)."""
         cfg = self.p.config
         object_pose = start_pose
-        for adapted, slide in slides:
+        for adapted, slide, landed in slides:
             sides = [h.side for h in adapted.hands]
             names = self._joints(sides)
             template = {k: v for h in adapted.hands for k, v in h.template_hand_q.items()}
@@ -525,18 +690,10 @@ class _TrajectoryBuilder:
             step = float(np.hypot(slide.object_poses[1].x - slide.object_poses[0].x, slide.object_poses[1].y - slide.object_poses[0].y)) if len(slide.object_poses) > 1 else 0.0
             self._through("slide", "slide", names, waypoints, max(step / cfg.slide_speed, self.dt), object_moves=True)
             self._dwell("arrive at slide end", "slide", names)
-            object_pose = slide.reached
             # open away from the object (the template may lie inside it: returning there would press harder)
             self._straight("release", "release", names, self._pressed(adapted, directions, -cfg.press))
-            self._retreat(sides, names, object_pose)
-        sides = [h.side for h in grasp.hands]
-        names = self._joints(sides)
-        opened = {k: v for h in grasp.hands for k, v in h.open_hand_q.items()}
-        approach_q = {k: v for h in grasp.hands for k, v in self._ik_joint_values(h.side, h.approach_arm_q).items()}
-        self._planned("to grasp", "move", names, {**opened, **approach_q}, object_pose)
-        self._dwell("arrive at grasp approach", "move", names)
-        self.grasp_tail(grasp.hands, object_pose)
-        return self.phases
+            self._retreat(sides, names, slide.expected_end)
+            object_pose = landed
 
     def grasp_tail(self, hands: Sequence[HandGrasp], object_pose: TablePose) -> None:
         """From the hands at their approach poses: in to the grasp, (two hands) press the palms

@@ -11,11 +11,14 @@ import pytest
 from pregrasp.knowledge.loader import load_database
 from pregrasp.planner import Planner
 from pregrasp.sim.closed_loop import execute_closed_loop, table_pose_of
+from pregrasp.sim.run_plan import execute_plan
 from pregrasp.world.objects import load_library_object
 from pregrasp.world.scene import TablePose, scene_for
 
 TIN_START = TablePose(0.682, -0.676, -2.884)  # a §6.1 pose of the cookie tin: slid toward the body, grasped with two hands
-NUDGE_Y = 0.04  # m: after each slide the tin is moved 4 cm to the robot's left, away from where the plan put it
+NUDGE_Y = 0.10  # m: after each slide the tin is moved 10 cm to the robot's left, away from where the plan put it
+# (the two palms squeeze the tin along y and centre it between them: open loop still lifts it
+# nudged by 8 cm, not by 10)
 
 
 @pytest.fixture(scope="module")
@@ -42,6 +45,19 @@ def test_table_pose_of_reads_position_and_yaw_and_refuses_tilted_objects():
     tilt = math.radians(20)
     tilted = np.array([0.4, -0.2, 0.75, math.cos(tilt / 2), math.sin(tilt / 2), 0.0, 0.0])
     assert table_pose_of(tilted) is None
+
+
+def test_the_grasp_is_planned_where_physics_leaves_the_slid_tin(tin):
+    """Pulled by its lid, the 0.45 kg tin lags behind the hand (the pads creep under ~14 N of
+    drag): the slide aimed where the kinematic model puts it ends ~15 cm short, outside F. The
+    planner plays its slides in physics and aims past the goal by the shortfall, so the plan's
+    final pose is where execution really leaves the tin, and the plan lifts it open loop."""
+    scene, planner, plan = tin
+    assert plan.stats["physics_slides"] >= 2  # the first slide fell short and was aimed further
+    record, verdict = execute_plan(scene, plan, disturbance=False)
+    landed = table_pose_of([p for p in record.phases if p.kind == "retreat"][-1].object_final)
+    assert math.hypot(landed.x - plan.final_pose.x, landed.y - plan.final_pose.y) < 1e-3
+    assert verdict.success, verdict.reasons
 
 
 def test_closed_loop_recovers_when_the_object_is_nudged_after_the_slide(tin):

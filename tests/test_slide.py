@@ -1,13 +1,18 @@
-"""Sliding (phase 3): the tipping test, targets in the region, interpolation."""
+"""Sliding (phase 3): the tipping test, targets in the region, interpolation, slides aimed past the edge."""
 
 from __future__ import annotations
 
 import math
 
 import numpy as np
+import pytest
 
+from pregrasp.adapt.database import category_inputs
+from pregrasp.adapt.preshapes import adapt_preshapes
+from pregrasp.knowledge.loader import load_database
 from pregrasp.knowledge.regions import RegionBounds
 from pregrasp.manipulate.slide import SlideConfig, SlidePlanner, interpolate, sample_targets
+from pregrasp.planner import Planner, PlannerConfig
 from pregrasp.world.kinematics import SceneQuery
 from pregrasp.world.objects import load_library_object
 from pregrasp.world.scene import TablePose, scene_for
@@ -53,3 +58,26 @@ def test_interpolation_steps():
     assert len(poses) == 11 and poses[0] == TablePose(0.0, 0.0, 0.0) and poses[-1] == TablePose(0.1, 0.0, 0.2)
     steps = [math.hypot(b.x - a.x, b.y - a.y) for a, b in zip(poses, poses[1:])]
     assert max(steps) <= 0.01 + 1e-12
+
+
+def test_a_slide_aimed_past_the_edge_is_supported_where_the_object_is_expected():
+    """A slide aimed past the table edge by a lag that physics predicts: refused while the object
+    is assumed to move rigidly with the hand (its centre would leave the table), allowed when
+    the object is expected to trail the hand by the lag (it ends 2 cm onto the table)."""
+    db = load_database()
+    planner = Planner(scene_for(load_library_object("cd")), db, PlannerConfig(physics_check=False))
+    start = TablePose(0.45, -0.35, 0.4)
+    category = db.category_for("flat")
+    adaptation = adapt_preshapes(planner.scene, start, category_inputs(db, category, planner.scene, start), adapter=planner.adapter)
+    adapted = adaptation.adapted[0]
+    sides = [h.side for h in adapted.hands]
+    arm_q = {h.side: np.asarray(h.arm_q) for h in adapted.hands}
+    hand_q = {h.side: dict(h.hand_q) for h in adapted.hands}
+    past_edge = TablePose(0.29, -0.35, 0.4)  # the near edge is at x = 0.30
+    planner.query.set_configuration(planner.home, start)
+    rigid = planner.slider.plan_to(sides, arm_q, hand_q, start, past_edge)
+    assert not rigid.success and rigid.valid_fraction > 0.8  # it got to the edge
+    planner.query.set_configuration(planner.home, start)
+    trailing = planner.slider.plan_to(sides, arm_q, hand_q, start, past_edge, lag=(-0.03, 0.0))
+    assert trailing.success, trailing.reason
+    assert trailing.expected_end.x == pytest.approx(0.32) and trailing.reached == past_edge

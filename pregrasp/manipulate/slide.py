@@ -14,6 +14,10 @@ the arm solution exists and is continuous
 hand with the object, and the object stays supported (its centre over the table). The finger
 joints do not change, so the pads keep their contacts by construction.
 
+`SlidePlanner.plan_to` slides toward one given target: the planner aims a slide that falls short
+in physics past its goal, and the object is then expected to trail the hand by that lag (the
+support check applies to where it is expected).
+
 A failed slide still reports how far it got (the object pose of its last valid step and the
 fraction of the path that was valid): the inputs of Q_m (eq. 8) for the fallback of §4.2.
 """
@@ -56,6 +60,12 @@ class SlidePlan:
     arm_paths: dict[str, np.ndarray]  # side -> (steps, IK joints)
     valid_fraction: float  # of the path that satisfied C_M
     reason: str
+    lag: tuple[float, float] = (0.0, 0.0)  # m (x, y): how far the object is expected to trail the hand at the end
+
+    @property
+    def expected_end(self) -> TablePose:
+        """Where the object is expected at the end: `reached` minus the lag."""
+        return TablePose(self.reached.x - self.lag[0], self.reached.y - self.lag[1], self.reached.yaw)
 
 
 def _pose_matrix(pose: TablePose, centre_z: float) -> Pose:
@@ -121,7 +131,8 @@ class SlidePlanner:
             hold[side] = obj.inverse().compose(self.query.palm_pose(side))
         return hold
 
-    def _step_valid(self, sides: Sequence[str], pose: TablePose, hold: dict[str, Pose], seeds: dict[str, np.ndarray]) -> dict[str, np.ndarray] | None:
+    def _step_valid(self, sides: Sequence[str], pose: TablePose, hold: dict[str, Pose], seeds: dict[str, np.ndarray],
+                    support: np.ndarray) -> dict[str, np.ndarray] | None:
         obj = _pose_matrix(pose, self.centre_z)
         self.query.set_object(pose)
         solved = {}
@@ -134,7 +145,7 @@ class SlidePlanner:
         allowed = frozenset().union(*(self._hand_geoms[s] for s in sides))
         if self.query.in_collision(allow_object=allowed, tolerance=2e-3):
             return None
-        if not bool(self.scene.table.contains(np.array([pose.x, pose.y]))[0]):
+        if not bool(self.scene.table.contains(support)[0]):
             return None  # the object's centre would leave the table
         return solved
 
@@ -153,6 +164,18 @@ class SlidePlanner:
                 best = plan
         assert best is not None
         return best
+
+    def plan_to(self, sides: Sequence[str], arm_q: dict[str, np.ndarray], hand_q: dict[str, dict[str, float]], start: TablePose,
+                target: TablePose, lag: Sequence[float] = (0.0, 0.0)) -> SlidePlan:
+        """The slide toward one given target, with the C_M checks of `plan`. `lag` (m, x and y) is
+        how far the object is expected to trail the hand at the end of the slide (a slide aimed
+        past its goal by the shortfall that physics predicts): the support check then applies to
+        the object where it is expected, the kinematic pose minus the lag, grown linearly along
+        the path (the shortfall grows with the distance dragged)."""
+        self._set_hands(hand_q)
+        hold = self._hold(sides, arm_q, start)
+        self._push_height = self._contact_height(sides)
+        return self._slide(sides, arm_q, hold, start, target, np.asarray(lag, dtype=float))
 
     def _contact_height(self, sides: Sequence[str]) -> float:
         """Height above the table of the highest pad touching the object (where the push acts)."""
@@ -183,7 +206,8 @@ class SlidePlanner:
         leading = ahead > 1e-9
         return bool(np.any(self.scene.object.friction * push_height * ahead[leading] > 0.8 * -edges[leading, 2]))
 
-    def _slide(self, sides: Sequence[str], arm_q: dict[str, np.ndarray], hold: dict[str, Pose], start: TablePose, target: TablePose) -> SlidePlan:
+    def _slide(self, sides: Sequence[str], arm_q: dict[str, np.ndarray], hold: dict[str, Pose], start: TablePose, target: TablePose,
+               lag: np.ndarray | None = None) -> SlidePlan:
         if self.tips_over(start, target, self._push_height):
             return SlidePlan(False, target, start, (start,), {s: np.asarray([arm_q[s]]) for s in sides}, 0.0,
                              "the object would tip over rather than slide in that direction")
@@ -197,10 +221,12 @@ class SlidePlanner:
                                  "the hand cannot reach the object's end pose")
             end_seeds[side] = end.q
         poses = interpolate(start, target, self.config.step, self.config.turn_step)
+        lag = np.zeros(2) if lag is None else lag
         seeds = {s: np.asarray(arm_q[s], dtype=float) for s in sides}
         paths = {s: [seeds[s]] for s in sides}
         for k, pose in enumerate(poses[1:], start=1):
-            solved = self._step_valid(sides, pose, hold, seeds)
+            support = np.array([pose.x, pose.y]) - lag * k / (len(poses) - 1)
+            solved = self._step_valid(sides, pose, hold, seeds, support)
             if solved is None:
                 fraction = (k - 1) / (len(poses) - 1)
                 return SlidePlan(False, target, poses[k - 1], tuple(poses[:k]), {s: np.asarray(p) for s, p in paths.items()}, fraction,
@@ -208,4 +234,5 @@ class SlidePlanner:
             for s in sides:
                 paths[s].append(solved[s])
             seeds = solved
-        return SlidePlan(True, target, target, tuple(poses), {s: np.asarray(p) for s, p in paths.items()}, 1.0, "")
+        return SlidePlan(True, target, target, tuple(poses), {s: np.asarray(p) for s, p in paths.items()}, 1.0, "",
+                         (float(lag[0]), float(lag[1])))

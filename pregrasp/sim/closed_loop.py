@@ -13,7 +13,6 @@ the old plan (and the record says so).
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -25,10 +24,7 @@ from pregrasp.planner import Planner
 from pregrasp.sim.execute import Disturbance, ExecutionRecord, Observer, PhaseRecord, execute
 from pregrasp.sim.judge import Rectangle, Verdict, judge
 from pregrasp.sim.run_plan import sim_phases
-from pregrasp.world.scene import Scene, TablePose
-
-MAX_TILT_RAD = math.radians(10.0)
-"""An object tilted more than this is not lying on the table the way the planner assumes."""
+from pregrasp.world.scene import Scene, table_pose_of
 
 Nudge = Callable[[mujoco.MjData], None]
 """Changes the simulation state after each slide, before re-planning (tests: move the object)."""
@@ -40,17 +36,6 @@ class ClosedLoopResult:
     verdict: Verdict
     replans: tuple[Plan, ...]  # the plans made during execution, in order
     notes: tuple[str, ...]  # what happened at each re-planning point
-
-
-def table_pose_of(object_qpos: np.ndarray) -> TablePose | None:
-    """The table pose (x, y, yaw) of an object lying upright; None when it is tilted more than
-    `MAX_TILT_RAD` (yaw of the rotation q = (w, x, y, z): atan2(2(wz + xy), 1 − 2(y² + z²)))."""
-    w, x, y, z = (float(v) for v in object_qpos[3:7] / np.linalg.norm(object_qpos[3:7]))
-    up_z = 1.0 - 2.0 * (x * x + y * y)  # world z of the body's z axis
-    if math.acos(max(-1.0, min(1.0, up_z))) > MAX_TILT_RAD:
-        return None
-    yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-    return TablePose(float(object_qpos[0]), float(object_qpos[1]), yaw)
 
 
 def execute_closed_loop(scene: Scene, plan: Plan, planner: Planner, disturbance: bool = True,

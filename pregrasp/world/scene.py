@@ -74,6 +74,21 @@ class TablePose:
         return np.array([math.cos(self.yaw / 2), 0.0, 0.0, math.sin(self.yaw / 2)])
 
 
+MAX_TILT_RAD = math.radians(10.0)
+"""An object tilted more than this is not lying on the table the way the planner assumes."""
+
+
+def table_pose_of(object_qpos: np.ndarray) -> TablePose | None:
+    """The table pose (x, y, yaw) of an object lying upright; None when it is tilted more than
+    `MAX_TILT_RAD` (yaw of the rotation q = (w, x, y, z): atan2(2(wz + xy), 1 − 2(y² + z²)))."""
+    w, x, y, z = (float(v) for v in object_qpos[3:7] / np.linalg.norm(object_qpos[3:7]))
+    up_z = 1.0 - 2.0 * (x * x + y * y)  # world z of the body's z axis
+    if math.acos(max(-1.0, min(1.0, up_z))) > MAX_TILT_RAD:
+        return None
+    yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    return TablePose(float(object_qpos[0]), float(object_qpos[1]), yaw)
+
+
 def yaw_rotation(yaw: float) -> np.ndarray:
     c, s = math.cos(yaw), math.sin(yaw)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
