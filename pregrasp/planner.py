@@ -711,16 +711,21 @@ class _TrajectoryBuilder:
         self._lift(hands, names, object_pose, self.p.config.lift_height)
 
     def _retreat(self, sides: Sequence[str], names: Sequence[str], object_pose: TablePose) -> None:
+        """Each palm straight up by `retreat`, or by half of it where the arm cannot go that high
+        collision-free (a hand close to the body: raising it folds the elbow onto the shoulder)."""
         goal = {}
         self._sync_query(object_pose)
         for side in sides:
             palm = self.query.palm_pose(side)
-            back = Pose(palm.pos + np.array([0.0, 0.0, self.p.config.retreat]), palm.rot)
             def free(q: np.ndarray, side: str = side) -> bool:
                 self.query.set_arm(side, q)
                 return not self.query.in_collision()
 
-            result = arm_ik(self.robot, side).solve(back, seed=self._vector(self.robot.ik_joints(side)), accept=free)
+            seed = self._vector(self.robot.ik_joints(side))
+            for height in (self.p.config.retreat, self.p.config.retreat / 2):
+                result = arm_ik(self.robot, side).solve(Pose(palm.pos + np.array([0.0, 0.0, height]), palm.rot), seed=seed, accept=free)
+                if result.success:
+                    break
             if not result.success:
                 raise PlanningFailure(f"the {side} hand cannot retreat from the object after the slide")
             goal.update(self._ik_joint_values(side, result.q))
