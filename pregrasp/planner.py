@@ -334,9 +334,9 @@ class Planner:
         the object's pose after the hand's retreat). Raises `PlanningFailure` when the object no
         longer lies upright on the table.
         The kinematic slide assumes the object moves rigidly with the hand; in physics the pads
-        creep under the drag (MuJoCo's soft friction: slip speed grows with the tangential
-        force, a 0.45 kg tin pulled by its lid lagged 8 cm over 50 cm), the fingers bend back,
-        the arm lags, and making and breaking contact pushes the object."""
+        creep under the drag (a 0.45 kg tin pulled by its lid slipped 8 cm in the hand over
+        50 cm), the fingers bend back, the arm lags, and making and breaking contact pushes the
+        object (the tin: 4 cm away before the slide starts)."""
         key = (start_pose, tuple(l for _, _, l in slides[:-1]),
                *((a.name, s.object_poses[0], s.target, s.reached, s.lag, *(tuple(np.round(p[-1], 6)) for p in s.arm_paths.values()))
                  for a, s, _ in slides))
