@@ -66,7 +66,7 @@ class PlannerConfig:
     plan_grasp_candidates: int = 1200  # all grasp searches of one plan together (found plans used at most ~500 in the small Table 2 run)
     direct_grasp_types: int = 12  # the direct baseline tries this many grasp types at most
     motion_checks: int = 40_000  # collision checks of one RRT-Connect query
-    time_budget_s: float = 120.0  # safety net for the whole plan
+    time_budget_s: float = 120.0  # safety net for the whole plan, and for each of its grasp searches
     motion_time_s: float = 10.0  # safety net for one RRT-Connect query
     other_targets: int = 2  # §4.6: the same manipulation toward other poses in F
     restarts: int = 1  # §4.2: partial manipulations by Q_m, then phase 2 again
@@ -118,7 +118,7 @@ class Planner:
         self.query = SceneQuery(scene)
         self.adapter = PreshapeAdapter(scene, adaptation_config(db))
         self.slider = SlidePlanner(self.query, SlideConfig())
-        self.grasps = GraspSearch(self.query, GraspSearchConfig(max_candidates=config.grasp_candidates))
+        self.grasps = GraspSearch(self.query, GraspSearchConfig(max_candidates=config.grasp_candidates, time_limit_s=config.time_budget_s))
         if config.physics_check:
             self.grasps.validate = self._physics_check
         self.physics_checks_used = 0
@@ -474,6 +474,8 @@ class Planner:
             self.query.set_configuration(self.home, pose)
             result = self.grasps.search(template_from_grasp_type(grasp_type), pose, limit=left)
             self.grasp_candidates_used += result.candidates
+            if result.reason.endswith("(budget)"):
+                self.stats["budget_cut"] = True  # the search's wall-clock safety net: not repeatable
             last = result
             if result.success:
                 break
