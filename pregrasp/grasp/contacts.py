@@ -147,11 +147,13 @@ def carries_weight(query: SceneQuery, contacts: Sequence[GraspContact], friction
     weight = query.scene.object.mass * GRAVITY
     target = np.array([0.0, 0.0, weight, 0.0, 0.0, 0.0])
     n = len(contacts)
-    bounds_matrix = np.zeros((n, n * edges))
-    for i in range(n):
-        bounds_matrix[i, i * edges:(i + 1) * edges] = 1.0
+    limits = np.array([c.force_limit for c in contacts])
+    bounded = np.flatnonzero(np.isfinite(limits))  # an unbounded push (straight along a finger) is carried by the arm
+    bounds_matrix = np.zeros((len(bounded), n * edges))
+    for row, i in enumerate(bounded):
+        bounds_matrix[row, i * edges:(i + 1) * edges] = 1.0
     result = linprog(
-        c=np.ones(n * edges), A_eq=wrenches.T, b_eq=target, A_ub=bounds_matrix,
-        b_ub=np.array([c.force_limit for c in contacts]), bounds=(0, None), method="highs",
+        c=np.ones(n * edges), A_eq=wrenches.T, b_eq=target, A_ub=bounds_matrix if len(bounded) else None,
+        b_ub=limits[bounded] if len(bounded) else None, bounds=(0, None), method="highs",
     )
     return bool(result.status == 0)

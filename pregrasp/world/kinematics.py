@@ -440,6 +440,63 @@ class SceneQuery:
     def fingertip_positions(self, side: str) -> dict[str, np.ndarray]:
         return {f: self.data.site_xpos[s].copy() for f, s in self._tips[side].items()}
 
+    def hand_shape(self, side: str) -> tuple[np.ndarray, np.ndarray]:
+        """The hand's collision geometry at the current state in its palm frame, as balls whose
+        convex hull it is: points (n, 3) and radii (n,) — a box's 8 corners (radius 0), a
+        capsule's two end centres and a sphere's centre (their radius). Its lowest point below
+        a palm pose (p, R) is p_z + min_i (R p_i)_z − r_i (exact for these shapes). Only the
+        palm and the digits: the wrist turns against the palm with the wrist joints, which the
+        arm's IK sets."""
+        m = self.model
+        palm = self._palm[side]
+
+        def below_palm(g: int) -> bool:
+            b = int(m.geom_bodyid[g])
+            while b not in (0, palm):
+                b = int(m.body_parentid[b])
+            return b == palm
+
+        return self._balls(side, [g for g in self._hand_geom_sets[side] if below_palm(g)])
+
+    def palm_extent(self, side: str) -> tuple[np.ndarray, np.ndarray]:
+        """The box (lowest and highest corner, palm frame) around the palm body's collision
+        geometry: the palm without the digits."""
+        body = self._palm[side]
+        points, radii = self._balls(side, [g for g in self._hand_geom_sets[side] if self.model.geom_bodyid[g] == body])
+        return np.min(points - radii[:, None], axis=0), np.max(points + radii[:, None], axis=0)
+
+    def palm_contact(self, side: str) -> np.ndarray:
+        """The centre of the palm's contact face in the palm frame: the middle of `palm_extent`
+        across the palm (x, z), on its palm side (its smallest y; the palm faces −y)."""
+        lo, hi = self.palm_extent(side)
+        return np.array([(lo[0] + hi[0]) / 2, lo[1], (lo[2] + hi[2]) / 2])
+
+    def _balls(self, side: str, geoms: Collection[int]) -> tuple[np.ndarray, np.ndarray]:
+        m, d = self.model, self.data
+        palm = self.palm_pose(side)
+        points, radii = [], []
+        for g in sorted(geoms):
+            if not (m.geom_contype[g] or m.geom_conaffinity[g]):
+                continue  # visual only
+            centre, rot, size = d.geom_xpos[g], d.geom_xmat[g].reshape(3, 3), m.geom_size[g]
+            kind = m.geom_type[g]
+            if kind == mujoco.mjtGeom.mjGEOM_BOX:
+                local = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * size
+                radius = 0.0
+            elif kind == mujoco.mjtGeom.mjGEOM_CAPSULE:
+                local = np.array([[0.0, 0.0, -size[1]], [0.0, 0.0, size[1]]])
+                radius = float(size[0])
+            elif kind == mujoco.mjtGeom.mjGEOM_SPHERE:
+                local = np.zeros((1, 3))
+                radius = float(size[0])
+            else:  # other shapes: their bounding sphere
+                local = np.zeros((1, 3))
+                radius = float(m.geom_rbound[g])
+            world = centre + local @ rot.T
+            points.append((world - palm.pos) @ palm.rot)
+            radii += [radius] * len(local)
+        return np.concatenate(points), np.array(radii)
+
     def hand_geoms(self, side: str, fingers: Collection[str] | None = None) -> frozenset[int]:
         """Geom ids of a hand (all of it, or only the distal pads of `fingers`)."""
         if fingers is not None:
