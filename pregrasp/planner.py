@@ -590,15 +590,20 @@ class _TrajectoryBuilder:
         self._straight("retreat", "retreat", names, goal)
 
     def _press_palms(self, hands: Sequence[HandGrasp], names: Sequence[str], object_pose: TablePose) -> None:
-        """Move each palm `palm_press` m along its normal, into the object: with two hands the
-        palms squeeze the object between them (physics: finger servos alone press ~1–5 N per
-        digit, and the arms' soft distal joints give way ~7 mm, which drops a heavy box)."""
+        """Move each palm along its normal to the object and `palm_press` m into it: with two
+        hands the palms squeeze the object between them (physics: finger servos alone press
+        ~1–5 N per digit, and the arms' soft distal joints give way ~7 mm, which drops a heavy
+        box; a palm left standing off the object, as where the template's grasp centre lies far
+        in front of it, squeezed a 3.85 kg jug with its fingers only, ~24 N). The move to the
+        object is its palm's distance to it, at most the approach clearance."""
         goal = {}
         self._sync_query(object_pose)
+        clearance = self.p.grasps.config.clearance
         for h in hands:
             palm = self.query.palm_pose(h.side)
             normal = -palm.rot[:, 1]  # palm frame y = −r, r the palm normal
-            target = Pose(palm.pos + self.p.config.palm_press * normal, palm.rot)
+            gap = min(max(self.query.palm_distance(h.side), 0.0), clearance)
+            target = Pose(palm.pos + (gap + self.p.config.palm_press) * normal, palm.rot)
             result = arm_ik(self.robot, h.side).solve(target, seed=self._vector(self.robot.ik_joints(h.side)), max_iterations=40)
             if not result.success:
                 raise PlanningFailure(f"the {h.side} palm cannot press the object")

@@ -348,6 +348,8 @@ class SceneQuery:
         self._object_geoms = tuple(sorted(scene.object_geoms))
         self._object_geom_array = np.array(self._object_geoms, dtype=int)
         self._hand_geom_sets = {side: self.hand_geoms(side) for side in robot.sides}
+        self._palm_geoms = {side: tuple(sorted(g for g in self._hand_geom_sets[side] if m.geom_bodyid[g] == self._palm[side]
+                                               and (m.geom_contype[g] or m.geom_conaffinity[g]))) for side in robot.sides}
         self._fromto = np.zeros(6)
 
     # -- state
@@ -433,6 +435,10 @@ class SceneQuery:
     def palm_pose(self, side: str) -> Pose:
         body = self._palm[side]
         return Pose(self.data.xpos[body].copy(), self.data.xmat[body].reshape(3, 3).copy())
+
+    def palm_distance(self, side: str) -> float:
+        """Signed distance from the palm's own collision geoms (not the fingers') to the object."""
+        return min(self.geom_distance(g)[0] for g in self._palm_geoms[side])
 
     def shoulder_position(self, side: str) -> np.ndarray:
         return self.data.xpos[self._shoulder[side]].copy()
