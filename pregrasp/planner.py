@@ -121,16 +121,24 @@ class Planner:
         self.grasps = GraspSearch(self.query, GraspSearchConfig(max_candidates=config.grasp_candidates, time_limit_s=config.time_budget_s))
         if config.physics_check:
             self.grasps.validate = self._physics_check
-        self.physics_checks_used = 0
-        self.physics_slides_used = 0
         self.anchors = scene_anchors(scene)
         self.settle_s = _servo_settle_time(scene, self.robot)  # robot properties, read from the model once
         self.servo_speed = _servo_speed_limits(scene, self.robot)
         self.home = scene.home_configuration()
-        self.start = self.home  # where the robot starts the plan being made (`plan`)
+        self._names = list(scene.joint_names)
+        self._reset(self.home)
+
+    def _reset(self, start: np.ndarray) -> None:
+        """Per-plan state: where the robot starts, timers, statistics, budgets used, caches."""
+        self.start = start  # where the robot starts the plan being made (`plan`)
+        self.timers = {"pregrasp": 0.0, "grasp": 0.0, "trajectory": 0.0}
+        self.stats: dict[str, int] = {}
+        self.grasp_candidates_used = 0
+        self.physics_checks_used = 0
+        self.physics_slides_used = 0
         self._physics_verdicts: dict[tuple, str | None] = {}
         self._physics_landings: dict[tuple, ExecutionRecord | str] = {}
-        self._names = list(scene.joint_names)
+        self.grasps.rejections.clear()
 
     # ------------------------------------------------------------------------------------------
     def plan(self, pose: TablePose, strategy: str = "pregrasp", seed: int = 0, start: np.ndarray | None = None) -> Plan:
@@ -140,17 +148,10 @@ class Planner:
         if strategy not in STRATEGIES:
             raise ValueError(f"unknown strategy {strategy!r} (known: {', '.join(STRATEGIES)})")
         started = time.perf_counter()
-        self.start = np.array(self.home if start is None else start, dtype=float)
-        if self.start.shape != self.home.shape:
-            raise ValueError(f"start must have one value per scene joint ({len(self.home)}), not shape {self.start.shape}")
-        self.timers = {"pregrasp": 0.0, "grasp": 0.0, "trajectory": 0.0}
-        self.stats: dict[str, int] = {}
-        self.grasp_candidates_used = 0
-        self.physics_checks_used = 0
-        self.physics_slides_used = 0
-        self._physics_verdicts: dict[tuple, str | None] = {}
-        self._physics_landings: dict[tuple, ExecutionRecord | str] = {}
-        self.grasps.rejections.clear()
+        start = np.array(self.home if start is None else start, dtype=float)
+        if start.shape != self.home.shape:
+            raise ValueError(f"start must have one value per scene joint ({len(self.home)}), not shape {start.shape}")
+        self._reset(start)
         rng = np.random.default_rng(seed)
         try:
             if strategy == "direct":
@@ -160,6 +161,13 @@ class Planner:
         except PlanningFailure as failure:
             plan = self._failed(pose, strategy, seed, str(failure), started)
         return plan
+
+    def search_grasp(self, grasp_types: Sequence, pose: TablePose) -> GraspResult:
+        """Phase 4 alone (§4.6): the first stable grasp of `grasp_types` (in order) for the object
+        at rest at `pose`, from home, with this plan's budgets and the physics check."""
+        self._reset(self.home)
+        self.query.set_configuration(self.home, pose)
+        return self._grasp(list(grasp_types), pose, time.perf_counter())
 
     # ------------------------------------------------------------------------------------------
     def _budget_left(self, started: float) -> float:

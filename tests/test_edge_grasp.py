@@ -17,11 +17,7 @@ def test_edge_grasp_of_a_card_lifts_it_in_physics_with_digits_below_and_above():
     scene = scene_for(load_library_object("credit_card"))
     db = load_database()
     planner = Planner(scene, db)
-    planner.stats, planner.timers = {}, {"grasp": 0.0}
-    planner.grasp_candidates_used = planner.physics_checks_used = 0
-    planner._physics_verdicts = {}
-    planner.query.set_configuration(planner.home, CARD_AT_EDGE)
-    result = planner._grasp([db.grasp_types["edge_pinch"], db.grasp_types["lateral_pinch"]], CARD_AT_EDGE, 0.0)
+    result = planner.search_grasp([db.grasp_types["edge_pinch"], db.grasp_types["lateral_pinch"]], CARD_AT_EDGE)
     assert result.success, result.reason
     assert planner.physics_checks_used >= 1  # the grasp was lifted in physics, not only judged by its contacts
     mid = scene.table.top_z + scene.object.extents[2] / 2

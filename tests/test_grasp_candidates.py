@@ -46,15 +46,22 @@ def bat_planner():
     return Planner(scene_for(load_library_object("baseball_bat")), load_database())
 
 
+def _bat_candidates(planner, grasp_type: str, pose: TablePose):
+    """The right hand's candidate palm poses of `grasp_type` for the bat at `pose`, with the
+    template, the bat's rotation and centre, and its collision parts there."""
+    scene = planner.scene
+    template = template_from_grasp_type(load_database().grasp_types[grasp_type])
+    planner.query.set_configuration(planner.home, pose)
+    palms = planner.grasps.candidates("right", template, pose, 1)
+    rot = yaw_rotation(pose.yaw)
+    centre = np.array([pose.x, pose.y, scene.table.top_z + scene.object.extents[2] / 2])
+    return palms, template, rot, centre, _part_planes(scene.object.convex_parts, rot, centre)
+
+
 def test_top_grasp_candidates_put_the_thumb_at_the_bat_side_around_its_centre_of_mass(bat_planner):
     scene, search = bat_planner.scene, bat_planner.grasps
-    template = template_from_grasp_type(load_database().grasp_types["top_grasp"])
-    bat_planner.query.set_configuration(bat_planner.home, BAT_IN_FRONT)
-    palms = search.candidates("right", template, BAT_IN_FRONT, 1)
+    palms, template, rot, centre, parts = _bat_candidates(bat_planner, "top_grasp", BAT_IN_FRONT)
     assert palms
-    rot = yaw_rotation(BAT_IN_FRONT.yaw)
-    centre = np.array([BAT_IN_FRONT.x, BAT_IN_FRONT.y, scene.table.top_z + scene.object.extents[2] / 2])
-    parts = _part_planes(scene.object.convex_parts, rot, centre)
     (open_thumb, radii), _ = search.thumb_spheres("right", template)
     closing = search.closing_axis("right", template)
     for palm in palms:
@@ -71,11 +78,7 @@ def test_top_grasp_candidates_put_the_thumb_at_the_bat_side_around_its_centre_of
 
 def test_the_bat_is_grasped_from_above_and_lifted_in_physics(bat_planner):
     planner = bat_planner
-    planner.stats, planner.timers = {}, {"grasp": 0.0}
-    planner.grasp_candidates_used = planner.physics_checks_used = 0
-    planner._physics_verdicts = {}
-    planner.query.set_configuration(planner.home, BAT_IN_FRONT)
-    result = planner._grasp([load_database().grasp_types["top_grasp"]], BAT_IN_FRONT, 0.0)
+    result = planner.search_grasp([load_database().grasp_types["top_grasp"]], BAT_IN_FRONT)
     assert result.success, result.reason
     assert planner.physics_checks_used >= 1
 
@@ -85,14 +88,9 @@ BAT_TURNED = TablePose(0.575, -0.387, -2.50)  # where the bat ended a slide: top
 
 
 def test_power_wrap_candidates_rest_the_palm_on_the_bat(bat_planner):
-    scene, search = bat_planner.scene, bat_planner.grasps
-    template = template_from_grasp_type(load_database().grasp_types["power_wrap_horizontal"])
-    bat_planner.query.set_configuration(bat_planner.home, BAT_TURNED)
-    palms = search.candidates("right", template, BAT_TURNED, 1)
+    search = bat_planner.grasps
+    palms, _, rot, _, parts = _bat_candidates(bat_planner, "power_wrap_horizontal", BAT_TURNED)
     assert palms
-    rot = yaw_rotation(BAT_TURNED.yaw)
-    centre = np.array([BAT_TURNED.x, BAT_TURNED.y, scene.table.top_z + scene.object.extents[2] / 2])
-    parts = _part_planes(scene.object.convex_parts, rot, centre)
     face = search.palm_face("right")
     for palm in palms:
         normal = -palm.rot[:, 1]
@@ -103,11 +101,7 @@ def test_power_wrap_candidates_rest_the_palm_on_the_bat(bat_planner):
 
 def test_the_lying_bat_is_wrapped_first_and_lifted_in_physics(bat_planner):
     planner, db = bat_planner, load_database()
-    planner.stats, planner.timers = {}, {"grasp": 0.0}
-    planner.grasp_candidates_used = planner.physics_checks_used = 0
-    planner._physics_verdicts = {}
-    planner.query.set_configuration(planner.home, BAT_TURNED)
-    result = planner._grasp([db.grasp_types["top_grasp"], db.grasp_types["power_wrap_horizontal"]], BAT_TURNED, 0.0)
+    result = planner.search_grasp([db.grasp_types["top_grasp"], db.grasp_types["power_wrap_horizontal"]], BAT_TURNED)
     assert result.success, result.reason
     assert result.grasp_type == "power_wrap_horizontal"  # a body of revolution lying down: power grasps first
     axis_z = planner.scene.table.top_z + planner.scene.object.extents[2] / 2

@@ -71,7 +71,7 @@ def test_a_grasp_the_arm_cannot_lift_spends_no_physics_check(cd_planner, monkeyp
 
     monkeypatch.setattr(planner_module._TrajectoryBuilder, "grasp_tail", cannot_lift)
     planner = cd_planner
-    planner.physics_checks_used, planner._physics_verdicts, planner.stats = 0, {}, {}
+    planner._reset(planner.home)
     home = dict(zip(planner.scene.joint_names, planner.home))
     q = tuple(home[j] for j in planner.robot.ik_joints("right"))
     hand = HandGrasp("right", Pose(np.zeros(3), np.eye(3)), Pose(np.zeros(3), np.eye(3)), q, q, {}, {})

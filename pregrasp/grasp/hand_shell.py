@@ -80,7 +80,7 @@ class ObstacleShell:
         self.top, self.bottom = table.top_z, table.top_z - table.thickness
         self.table = table
         body = m.body(OBJECT_BODY).id if query.scene.object_qpos is not None else -1
-        self._parts: list[np.ndarray] = []  # (A | b) rows in the object's body frame
+        parts: list[np.ndarray] = []  # (A | b) rows in the object's body frame
         for g in sorted(query.scene.object_geoms):
             if m.geom_type[g] != mujoco.mjtGeom.mjGEOM_MESH:
                 continue
@@ -90,14 +90,14 @@ class ObstacleShell:
             mujoco.mju_quat2Mat(rot, m.geom_quat[g])
             in_body = verts @ rot.reshape(3, 3).T + m.geom_pos[g]
             try:
-                self._parts.append(face_planes(in_body))
+                parts.append(face_planes(in_body))
             except Exception:  # a degenerate part (flat or too few vertices) is skipped: lower bound
                 continue
         self._body = body
         self._data = d
         # all parts' face planes stacked, with where each part's rows start (one matrix product)
-        self._planes = np.concatenate(self._parts) if self._parts else np.zeros((0, 4))
-        self._starts = np.cumsum([0] + [len(p) for p in self._parts[:-1]])
+        self._planes = np.concatenate(parts) if parts else np.zeros((0, 4))
+        self._starts = np.cumsum([0] + [len(p) for p in parts[:-1]])
 
     def penetration(self, points: np.ndarray, radii: np.ndarray) -> float:
         """Lower bound (m) of the deepest penetration of the spheres into the table or the object."""
@@ -107,7 +107,7 @@ class ObstacleShell:
             z, r = points[over, 2], radii[over]
             depth = np.minimum(self.top - (z - r), (z + r) - self.bottom)
             deepest = max(deepest, float(depth.max()))
-        if self._parts and self._body >= 0:
+        if len(self._planes) and self._body >= 0:
             pos = self._data.xpos[self._body]
             rot = self._data.xmat[self._body].reshape(3, 3)
             local = (points - pos) @ rot

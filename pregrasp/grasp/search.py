@@ -37,7 +37,6 @@ from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
-from scipy.spatial import ConvexHull
 
 from pregrasp.grasp.closing import close_fingers
 from pregrasp.knowledge.schema import GraspType
