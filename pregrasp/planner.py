@@ -482,7 +482,7 @@ class Planner:
             self.query.set_configuration(self.home, pose)
             result = self.grasps.search(template_from_grasp_type(grasp_type), pose, limit=left)
             self.grasp_candidates_used += result.candidates
-            if result.reason.endswith("(budget)"):
+            if result.reason.endswith("(time limit)"):
                 self.stats["budget_cut"] = True  # the search's wall-clock safety net: not repeatable
             last = result
             if result.success:

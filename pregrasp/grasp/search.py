@@ -635,8 +635,10 @@ class GraspSearch:
             per_hand = {side: self.candidates(side, template, object_pose, density) for side in template.hands}
             lead = template.hands[0]
             for i, palm in enumerate(per_hand[lead]):
-                if tried >= limit or time.perf_counter() - started > self.config.time_limit_s:
-                    return GraspResult(False, template.name, (), (), 0.0, tried, f"no stable grasp among {tried} candidates (budget)", time.perf_counter() - started)
+                if tried >= limit:
+                    return GraspResult(False, template.name, (), (), 0.0, tried, f"no stable grasp among {tried} candidates (candidate limit)", time.perf_counter() - started)
+                if time.perf_counter() - started > self.config.time_limit_s:
+                    return GraspResult(False, template.name, (), (), 0.0, tried, f"no stable grasp among {tried} candidates (time limit)", time.perf_counter() - started)
                 tried += 1
                 self.query.set_configuration(home)
                 palms = {lead: palm}
