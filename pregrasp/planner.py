@@ -297,9 +297,12 @@ class Planner:
             performed.append((best_partial[2], best_partial[1], reached))
             current = reached
         # Beyond the paper (its planner fails here): no manipulation ended in a grasp — try the
-        # category's grasp types where the object lies; whether one fits comes out of the
-        # grasp search (a narrow box that would tip when slid may still be graspable in place).
-        types = {g: self.db.grasp_types[g] for p in category.preshapes for g in p.grasp_types}
+        # category's grasp types where the object lies, then the database's other grasp types
+        # (§7.2's remedy for a misclassified object: "consider hand shapes from similar grasp
+        # classes instead of only the selected class"); whether one fits comes out of the grasp
+        # search (a narrow box that would tip when slid may still be graspable in place).
+        own = {g: self.db.grasp_types[g] for p in category.preshapes for g in p.grasp_types}
+        types = {**own, **{name: g for name, g in self.db.grasp_types.items() if name not in own}}
         if current is not pose:
             tried_in_place.clear()  # §4.2 slides moved the object: every grasp type is new there
         untried = [g for name, g in types.items() if name not in tried_in_place]
@@ -307,6 +310,8 @@ class Planner:
             grasp = self._grasp(untried, current, started)
             if grasp.success:
                 self.stats["grasped_in_place"] = True
+                if grasp.grasp_type not in own:
+                    self.stats["grasp_type_outside_category"] = True
                 try:
                     return self._build(pose, current, performed, performed[-1][0].name if performed else None, grasp, category,
                                        None, None, "pregrasp", seed, started)
