@@ -101,6 +101,21 @@ def test_narrow_box_that_would_tip_when_slid_is_grasped_where_it_lies():
     assert plan.manipulation is None and plan.category == "light_box"
 
 
+def test_misclassified_stapler_is_grasped_with_a_grasp_type_outside_its_category():
+    """§7.2: a stapler taken for a flat object (the misclassified database) slides toward the table
+    edge, where no flat grasp type (edge pinches of at most 1.5 cm) fits its 6 cm height; the last
+    fallback goes on from the flat category's grasp types to the database's others."""
+    db = load_database(variant="misclassified")
+    planner = Planner(scene_for(load_library_object("stapler")), db)
+    assert planner._category().name == "flat"
+    plan = planner.plan(TablePose(0.682, -0.676, -2.884), "pregrasp", seed=0)
+    assert plan.success, plan.failure
+    flat_types = {g for p in db.categories["flat"].preshapes for g in p.grasp_types}
+    assert plan.grasp_type not in flat_types
+    assert plan.stats.get("grasped_in_place") and plan.stats.get("grasp_type_outside_category")
+    assert plan.epsilon > 0
+
+
 def test_plan_json_round_trip(cd_plan, tmp_path):
     path = cd_plan.save(tmp_path / "plan.json")
     again = Plan.load(path)
