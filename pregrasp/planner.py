@@ -396,8 +396,16 @@ class Planner:
         builder.slide_phases(start_pose, slides)
         self.physics_slides_used += 1
         self.stats["physics_slides"] = self.physics_slides_used
-        phases = [Phase(p.name, p.kind, p.trajectory) for p in builder.phases]
-        return self._timed("pregrasp", execute, self.scene, phases, self.start, start_pose, hold_s=0.0, disturbance=None)
+        # the first slide's free approach (shape the preshape, move there, let the servos arrive)
+        # is planned clear of the object, which rests untouched meanwhile: physics starts where it
+        # ends, as the physics check starts at the grasp approach (a stapler's 8 of 19 s simulated)
+        free = builder.phases[: builder.first_contact_phase]
+        initial = dict(zip(self._names, map(float, self.start)))
+        for p in free:
+            initial.update(zip(p.trajectory.joint_names, map(float, p.trajectory.end)))
+        phases = [Phase(p.name, p.kind, p.trajectory) for p in builder.phases[builder.first_contact_phase:]]
+        return self._timed("pregrasp", execute, self.scene, phases, np.array([initial[n] for n in self._names]), start_pose,
+                           hold_s=0.0, disturbance=None)
 
     def _landed(self, start_pose: TablePose, performed: Sequence[Performed], adapted: AdaptedPreshape, current: TablePose,
                 slide: SlidePlan, grasp: GraspResult, types: Sequence, bounds: RegionBounds, seed: int,
@@ -588,6 +596,7 @@ class _TrajectoryBuilder:
         self.dt = planner.config.dt
         self.state = {n: float(v) for n, v in zip(planner._names, planner.start)}
         self.phases: list[PlanPhase] = []
+        self.first_contact_phase = 0  # phases before it move in free space only (`slide_phases`)
         self.settle_s = planner.settle_s
         self.servo_speed = planner.servo_speed
 
@@ -714,7 +723,7 @@ class _TrajectoryBuilder:
         the same in planning, in its physics prediction and in the plan)."""
         cfg = self.p.config
         object_pose = start_pose
-        for adapted, slide, landed in slides:
+        for k, (adapted, slide, landed) in enumerate(slides):
             sides = [h.side for h in adapted.hands]
             names = self._joints(sides)
             template = {k: v for h in adapted.hands for k, v in h.template_hand_q.items()}
@@ -722,6 +731,8 @@ class _TrajectoryBuilder:
             start_q = {k: v for h in adapted.hands for k, v in self._ik_joint_values(h.side, h.start_arm_q).items()}
             self._planned("approach preshape", "approach", names, start_q, object_pose)
             self._dwell("arrive at preshape", "approach", names)
+            if k == 0:
+                self.first_contact_phase = len(self.phases)
             contact_q = {k: v for h in adapted.hands for k, v in self._ik_joint_values(h.side, h.arm_q).items()}
             self._straight("reach object", "approach", names, contact_q)
             self._dwell("arrive at object", "approach", names)
