@@ -51,7 +51,7 @@ from pregrasp.motion.timing import acceleration_limits, time_parametrize, veloci
 from pregrasp.motion.trajectory import JointTrajectory
 from pregrasp.plan import Plan, PlanPhase
 from pregrasp.sim.execute import ExecutionRecord, Phase, execute
-from pregrasp.sim.judge import Rectangle, judge
+from pregrasp.sim.judge import DROP_MAX_M, LIFT_MIN_M, Rectangle, judge
 from pregrasp.world.kinematics import Pose, SceneQuery, arm_ik, finger_chains
 from pregrasp.world.scene import Scene, TablePose, table_pose_of
 
@@ -95,6 +95,10 @@ physics prediction with `physics_check`, else the slide's end)."""
 
 class PlanningFailure(Exception):
     """Raised inside the planner to end a branch with a reason."""
+
+
+class _Decided(Exception):
+    """A physics check's verdict, known before its execution ends (`Planner._physics_lift`)."""
 
 
 class FellShort(PlanningFailure):
@@ -540,9 +544,30 @@ class Planner:
         return why
 
     def _physics_lift(self, builder: _TrajectoryBuilder, initial: np.ndarray, hands: Sequence[HandGrasp], object_pose: TablePose) -> str | None:
+        """The check's execution (`_physics_check`). It stops as soon as the judge's verdict is
+        certain: at the end of the lift when the object is less than `LIFT_MIN_M` above its
+        resting height (`lifted` fails; the hold would add 2 s for nothing), during the hold
+        once it has dropped more than `DROP_MAX_M` (`held` fails)."""
         cfg = self.config
         phases = [Phase(p.name, p.kind, p.trajectory, hands[0].side) for p in builder.phases]
-        record = execute(self.scene, phases, initial, object_pose, settle_s=0.02, hold_s=cfg.physics_hold_s, disturbance=None)
+        done = []  # the records of the phases played so far
+        z_index = self.scene.object_qpos.start + 2  # the object's free joint: x, y, z, quaternion
+
+        def after_phase(record, data, command) -> None:
+            done.append(record)
+            # the first phase starts at rest; the last one's end is where the hold starts
+            if len(done) == len(phases) and record.object_final[2] - done[0].object_pose[0, 2] < LIFT_MIN_M:
+                raise _Decided("not lifted in physics")
+
+        def during(name: str, data) -> None:
+            if len(done) == len(phases) and name == "hold" and done[-1].object_final[2] - data.qpos[z_index] > DROP_MAX_M:
+                raise _Decided("not held in physics")
+
+        try:
+            record = execute(self.scene, phases, initial, object_pose, settle_s=0.02, hold_s=cfg.physics_hold_s, disturbance=None,
+                             observer=during, replan=after_phase)
+        except _Decided as decided:
+            return str(decided)
         verdict = judge(record)  # the judge's own lifted and held tests, and at least `physics_rise` of the lift
         rise = float(record.hold.object_final[2] - record.rest_pose[2])
         if not verdict.lifted or rise < cfg.physics_rise * cfg.lift_height:
