@@ -79,6 +79,30 @@ def test_a_grasp_the_arm_cannot_lift_spends_no_physics_check(cd_planner, monkeyp
     assert planner.physics_checks_used == 0  # the plan's physics checks are kept for grasps the arm can lift
 
 
+def test_a_physics_check_stops_once_its_verdict_is_certain(cd_planner, cd_plan, monkeypatch):
+    """The CD plan's edge pinch, checked with the CD 10 cm further onto the table: the fingers
+    close on air, the CD stays on the table, so the check ends at the lift (no 2 s hold) with the
+    judge's verdict, "not lifted"."""
+    import pregrasp.planner as planner_module
+
+    grasp = cd_planner.search_grasp([cd_planner.db.grasp_types[cd_plan.grasp_type]], cd_plan.final_pose)
+    assert grasp.success, grasp.reason
+    original, ended = planner_module.execute, []
+
+    def recorded(*args, **kwargs):
+        try:
+            return original(*args, **kwargs)
+        except planner_module._Decided as decided:
+            ended.append(str(decided))
+            raise
+
+    monkeypatch.setattr(planner_module, "execute", recorded)
+    planner = Planner(cd_planner.scene, cd_planner.db)
+    away = TablePose(cd_plan.final_pose.x + 0.10, cd_plan.final_pose.y, cd_plan.final_pose.yaw)
+    assert planner._physics_check(grasp.hands, away) == "not lifted in physics"
+    assert ended == ["not lifted in physics"] and planner.physics_checks_used == 1
+
+
 def test_box_already_in_its_region_is_not_slid():
     planner = Planner(scene_for(load_library_object("stapler")), load_database())
     bounds = planner._regions(planner._category(), TablePose(0.5, -0.35, 0.0))["slide_to_right_shoulder"]
