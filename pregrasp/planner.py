@@ -42,7 +42,8 @@ from pregrasp.adapt.database import adaptation_config, category_inputs, object_d
 from pregrasp.adapt.preshapes import AdaptedPreshape, PreshapeAdapter, adapt_preshapes
 from pregrasp.adapt.rating import ManipulationWeights, manipulation_score
 from pregrasp.classify.classifier import classify
-from pregrasp.grasp.search import GraspResult, GraspSearch, GraspSearchConfig, HandGrasp, template_from_grasp_type
+from pregrasp.grasp.contacts import GRAVITY
+from pregrasp.grasp.search import HAND_FRICTION, GraspResult, GraspSearch, GraspSearchConfig, HandGrasp, template_from_grasp_type
 from pregrasp.knowledge.regions import RegionBounds, resolve_region
 from pregrasp.knowledge.schema import ObjectCategory, TemplateDatabase
 from pregrasp.manipulate.slide import SlideConfig, SlidePlan, SlidePlanner
@@ -76,7 +77,8 @@ class PlannerConfig:
     slide_speed: float = 0.05  # m/s of the object during the slide
     lift_speed: float = 0.05  # m/s of the palms during the lift
     squeeze: float = 0.2  # rad: grasp fingers commanded past contact along their closing direction so the servos grip
-    palm_press: float = 0.01  # m: with two hands, the palms are commanded this far into the object along their normals
+    palm_press: float = 0.01  # m: with two hands, the palms are commanded at least this far into the object along their normals
+    press_force_safety: float = 2.0  # palms and dragging pads press with this multiple of the normal force that just does the job
     arm_speed: float = 0.5  # free and approach motions at this fraction of the joint velocity limits (the servos lag v × damping / kp and saturate)
     press: float = 0.2  # rad: slide fingers commanded past contact into the object so that they press while dragging
     adaptation_preshapes: int = 4  # adapted preshapes tried, best first
@@ -124,6 +126,7 @@ class Planner:
         self.anchors = scene_anchors(scene)
         self.settle_s = _servo_settle_time(scene, self.robot)  # robot properties, read from the model once
         self.servo_speed = _servo_speed_limits(scene, self.robot)
+        self.servo_gains = _servo_gains(scene, self.robot)
         self.home = scene.home_configuration()
         self._names = list(scene.joint_names)
         self._reset(self.home)
@@ -772,7 +775,7 @@ class _TrajectoryBuilder:
         self._straight("retreat", "retreat", names, goal)
 
     def _press_palms(self, hands: Sequence[HandGrasp], names: Sequence[str], object_pose: TablePose) -> None:
-        """Move each palm `palm_press` m along its normal, into the object: with two hands the
+        """Move each palm along its normal, into the object, by `palm_depth`: with two hands the
         palms squeeze the object between them (physics: finger servos alone press ~1–5 N per
         digit, and the arms' soft distal joints give way ~7 mm, which drops a heavy box)."""
         goal = {}
@@ -780,12 +783,34 @@ class _TrajectoryBuilder:
         for h in hands:
             palm = self.query.palm_pose(h.side)
             normal = -palm.rot[:, 1]  # palm frame y = −r, r the palm normal
-            target = Pose(palm.pos + self.p.config.palm_press * normal, palm.rot)
+            depth = self.palm_depth(h.side, palm.pos + palm.rot @ self.p.grasps.palm_contact(h.side), normal, len(hands))
+            target = Pose(palm.pos + depth * normal, palm.rot)
             result = arm_ik(self.robot, h.side).solve(target, seed=self._vector(self.robot.ik_joints(h.side)), max_iterations=40)
             if not result.success:
                 raise PlanningFailure(f"the {h.side} palm cannot press the object")
             goal.update(self._ik_joint_values(h.side, result.q))
         self._straight("press palms", "close", names, goal)
+
+    def arm_compliance(self, side: str, point: np.ndarray, direction: np.ndarray) -> float:
+        """The compliance (m/N) of the `side` arm's and wrist's position servos at `point` of its
+        palm along the unit `direction`: c = dᵀ J K⁻¹ Jᵀ d, J the point's Jacobian in the arm and
+        wrist joints at the current state, K their servo gains (a force F along d moves the point
+        F c back from where the servos are commanded)."""
+        m = self.p.scene.model
+        joints = self.robot.ik_joints(side)
+        dofs = np.array([m.jnt_dofadr[m.joint(j).id] for j in joints])
+        jac = self.query.point_jacobian(m.body(self.robot.palm_body(side)).id, point, dofs)
+        return float(direction @ jac @ np.diag([1.0 / self.p.servo_gains[j] for j in joints]) @ jac.T @ direction)
+
+    def palm_depth(self, side: str, point: np.ndarray, normal: np.ndarray, palms: int) -> float:
+        """How far (m) a palm is commanded into the object (at least `palm_press`) so that its
+        position servos press it with the force whose friction carries the object, times
+        `press_force_safety`: F = s m g / (palms μ), μ the hand's friction, through the servos'
+        compliance along the palm normal at its contact point (`arm_compliance`) (physics: a
+        1.5 kg book squeezed by two palms 1 cm deep, ~10 N each, slid out of them; 1.5 cm,
+        ~19 N, lifted it)."""
+        force = self.p.config.press_force_safety * self.p.scene.object.mass * GRAVITY / (palms * HAND_FRICTION)
+        return max(self.p.config.palm_press, force * self.arm_compliance(side, point, normal))
 
     def _wrist_locked_ik(self, side: str, q: np.ndarray):
         """The arm's IK solver with the wrist joints held at their values in `q` (physics: the
@@ -858,6 +883,18 @@ def _servo_speed_limits(scene: Scene, robot, margin: float = 0.5) -> dict[str, f
         force = float(np.max(np.abs(m.actuator_forcerange[a]))) if m.actuator_forcelimited[a] else np.inf
         if joint.name in arm and damping > 0 and np.isfinite(force):
             out[joint.name] = margin * force / damping
+    return out
+
+
+def _servo_gains(scene: Scene, robot) -> dict[str, float]:
+    """Per arm and wrist joint, its position servo's gain kp (N m/rad), from the model."""
+    m = scene.model
+    joints = {j for s in robot.sides for j in robot.ik_joints(s)}
+    out = {}
+    for a in range(m.nu):
+        joint = m.joint(int(m.actuator_trnid[a, 0]))
+        if joint.name in joints and m.actuator_gainprm[a, 0] > 0:
+            out[joint.name] = float(m.actuator_gainprm[a, 0])
     return out
 
 

@@ -121,7 +121,8 @@ def test_starting_position_counts(db):
 def test_equations_5_and_6(db):
     heavy = db.categories["heavy_box"]
     p = heavy.preshape("linen_palm_top_drag")
-    assert [m.name for m in db.final_manipulations(heavy, p)] == ["slide_to_box_edge", "slide_to_right_shoulder"]
+    assert [m.name for m in db.final_manipulations(heavy, p)] == ["slide_to_body_centre", "slide_to_box_edge", "slide_to_right_shoulder"]
+    assert [g.name for g in db.final_grasp_types(p, "front_of_body_centre")] == ["two_handed_side_grasp", "top_span_grasp"]
     assert [g.name for g in db.final_grasp_types(p, "box_edge_band")] == ["edge_power_grasp"]
     assert [g.name for g in db.final_grasp_types(p, "front_of_right_shoulder")] == ["top_span_grasp"]
     flat = db.categories["flat"]

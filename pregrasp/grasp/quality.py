@@ -62,7 +62,12 @@ def epsilon_of_wrenches(wrenches: np.ndarray) -> float:
     try:
         hull = ConvexHull(w)
     except QhullError:
-        return 0.0
+        # many near-coplanar wrenches (two palms flat on a box's faces: ~180 of them) can end in a
+        # Qhull topology error; the joggled hull (points moved by ~1e-11) is then the answer
+        try:
+            hull = ConvexHull(w, qhull_options="QJ")
+        except QhullError:
+            return 0.0
     # Facet equations a·x + b <= 0 inside, with |a| = 1: the origin's distance to facet is -b.
     offsets = -hull.equations[:, -1]
     return float(max(0.0, offsets.min()))

@@ -45,6 +45,7 @@ from pregrasp.grasp.hand_shell import HandShell, ObstacleShell, face_planes
 from pregrasp.world.kinematics import Pose, SceneQuery, arm_ik, finger_chains, set_hand
 from pregrasp.world.scene import OBJECT_BODY, TablePose, yaw_rotation
 
+HAND_FRICTION = 1.0  # the hand's friction coefficient μ the grasps are rated with (the physics contact model's)
 SIDE_NORMALS = {  # outward normals of the object's sides, in the world frame at the final pose
     "near": np.array([-1.0, 0.0, 0.0]),
     "far": np.array([1.0, 0.0, 0.0]),
@@ -63,7 +64,7 @@ class GraspTemplate:
     hands: tuple[str, ...]
     configurations: Mapping[str, Mapping[str, float]]  # hand -> hand-local joint values c_g
     approach: Mapping[str, str]  # hand -> object side ("top", "near", ..., "lateral")
-    hand_friction: float = 1.0
+    hand_friction: float = HAND_FRICTION
     # hand -> the configuration the fingers open to before closing (default: c_g scaled open)
     open_configurations: Mapping[str, Mapping[str, float]] = field(default_factory=dict)
     # a power grasp: the palm rests on the object, whose middle lies under the palm at (x, z) of
@@ -84,6 +85,8 @@ class GraspSearchConfig:
     edge_turns: int = 16  # turns about the palm normal at an edge (it samples no vertical offsets: a plate is thin)
     edge_clearance: float = 0.006  # m: the digits below stay this far beyond the table edge
     edge_depth_weight: float = 0.1  # ordering: weight of the reach share against the orientation's naturalness
+    table_clearance: float = 0.004  # m: a hand at a side face is raised until its lowest point is this far above the table
+    palm_gap: float = 0.001  # m: a squeezing palm's open hand this far from the object (within `contact_tolerance`: it counts as a contact)
     tilts_deg: tuple[float, ...] = (0.0, 45.0, 90.0, -45.0, -90.0)
     curled: float = 1.2  # rad of J2 flexion: a finger curled this far takes no part in the grasp
     turns: int = 8
@@ -91,6 +94,7 @@ class GraspSearchConfig:
     grid: int = 3
     refinements: int = 1
     reach_radius: float = 1.10
+    ik_restarts: int = 4  # seeded random restarts of the arm IK from home (a local solver: from home the elbow of a low side grasp ends in the torso)
     max_candidates: int = 600  # per grasp type and refinement pass: the budget (a count, so that plans do not depend on machine speed)
     time_limit_s: float = 60.0  # a safety net only: a search cut by wall-clock time is not repeatable
 
@@ -146,6 +150,25 @@ def _orthonormal(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     e1 = helper - np.dot(helper, a) * a
     e1 /= np.linalg.norm(e1)
     return e1, np.cross(a, e1)
+
+
+def palm_squeeze(template: GraspTemplate) -> bool:
+    """Whether the template's palms squeeze the object between them: with two hands the plan
+    presses the palms toward each other along their normals (`Planner._press_palms`), so each
+    lies flat on its side (untilted, the two normals opposed) with the open hand at the object."""
+    return len(template.hands) > 1
+
+
+def _distinct(poses: Sequence[Pose]) -> list[Pose]:
+    """The poses in order without repeats (to 0.1 mm and 1e-4 in rotation), e.g. grid heights
+    that a rise above the table brought to the same place."""
+    seen, out = set(), []
+    for p in poses:
+        key = (*np.round(p.pos, 4), *np.round(p.rot.ravel(), 4))
+        if key not in seen:
+            seen.add(key)
+            out.append(p)
+    return out
 
 
 def palm_rotation(normal: np.ndarray, finger_direction: np.ndarray) -> np.ndarray:
@@ -228,7 +251,7 @@ class GraspSearch:
         self._finger_geoms = {s: frozenset(g for c in self._chains[s] for g in c.geoms) for s in self.robot.sides}
         self._hand_geoms = {s: query.hand_geoms(s) for s in self.robot.sides}
         self.rejections: dict[str, int] = {}
-        self._centres: dict[tuple[str, str], np.ndarray] = {}
+        self._centres: dict[tuple[str, str], tuple[np.ndarray, ...]] = {}
         self._thumbs: dict[tuple[str, str], tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]] = {}
         self._palm_faces: dict[str, np.ndarray] = {}
         self.seeds: dict[str, tuple[np.ndarray, ...]] = {}  # extra IK seeds per arm, tried before home
@@ -238,44 +261,74 @@ class GraspSearch:
         self._object_pose: TablePose | None = None
         self._shells: dict[tuple, HandShell] = {}
         self._obstacles = ObstacleShell(query)
+        normals = np.asarray(self.scene.object.mesh.convex_hull.face_normals)
+        vertical = normals[np.abs(normals[:, 2]) < 0.1] * np.array([1.0, 1.0, 0.0])
+        self._vertical_faces = vertical / np.linalg.norm(vertical, axis=1, keepdims=True) if len(vertical) else vertical
+        self._placed: dict[str, tuple[np.ndarray, ...]] = {}  # per arm, its last collision-free grasp pose in this search
 
     def _reject(self, why: str) -> None:
         self.rejections[why] = self.rejections.get(why, 0) + 1
 
     # -- candidate palm poses ---------------------------------------------------------------
     def _side_normals(self, approach: str, object_pose: TablePose) -> list[np.ndarray]:
+        """Outward normals of the approached side at `object_pose`: eight horizontal directions for
+        `lateral`; for `left` and `right` the object's own vertical hull face that faces that way
+        most (a box turned on the table is squeezed on its faces, not on its corners); the world
+        direction otherwise (an edge is measured along the table's edge)."""
+        rot = yaw_rotation(object_pose.yaw)
         if approach == "lateral":
-            rot = yaw_rotation(object_pose.yaw)
             return [rot @ np.array([math.cos(a), math.sin(a), 0.0]) for a in np.linspace(0, 2 * math.pi, 8, endpoint=False)]
-        if approach in ("near", "far", "left", "right"):
-            return [SIDE_NORMALS[approach]]
+        if approach in ("left", "right") and len(self._vertical_faces):
+            faces = self._vertical_faces @ rot.T
+            return [faces[int(np.argmax(faces @ SIDE_NORMALS[approach]))]]
         return [SIDE_NORMALS[approach]]
+
+    def _digit_tips(self, side: str, template: GraspTemplate, values: Mapping[str, float]) -> tuple[np.ndarray | None, np.ndarray]:
+        """The thumb tip (None without a thumb) and the mean tip of the fingers that take part
+        (closed flexion below `curled`) with the hand at `values`, in the palm frame, by FK."""
+        _, closed = self._open_hand(side, template)
+        saved = self.query.configuration()
+        self._set_hand(side, values)
+        palm = self.query.palm_pose(side)
+        tips = {f: palm.rot.T @ (p - palm.pos) for f, p in self.query.fingertip_positions(side).items()}
+        self.query.set_configuration(saved)
+        robot = self.robot
+        taking_part = []
+        for finger in robot.finger_names():
+            if finger == "th":
+                continue
+            flexion = [closed[j] for j in robot.finger_joints(side, finger) if robot.hand_local_name(side, j)[-2:] == "J2"]
+            if not flexion or flexion[0] < self.config.curled:
+                taking_part.append(tips[finger])
+        fingers = np.mean(taking_part, axis=0) if taking_part else np.mean([t for f, t in tips.items() if f != "th"], axis=0)
+        return tips.get("th"), fingers
 
     def grasp_centre(self, side: str, template: GraspTemplate) -> np.ndarray:
         """Where the template closes, in the palm frame: the midpoint between the thumb tip and
         the mean tip of the fingers that take part (closed flexion below `curled`), by FK."""
         key = (side, template.name)
         if key not in self._centres:
-            _, closed = self._open_hand(side, template)
-            saved = self.query.configuration()
-            self._set_hand(side, closed)
-            palm = self.query.palm_pose(side)
-            tips = {f: palm.rot.T @ (p - palm.pos) for f, p in self.query.fingertip_positions(side).items()}
-            robot = self.robot
-            taking_part = []
-            for finger in robot.finger_names():
-                if finger == "th":
-                    continue
-                flexion = [closed[j] for j in robot.finger_joints(side, finger) if robot.hand_local_name(side, j)[-2:] == "J2"]
-                if not flexion or flexion[0] < self.config.curled:
-                    taking_part.append(tips[finger])
-            fingers = np.mean(taking_part, axis=0) if taking_part else np.mean([t for f, t in tips.items() if f != "th"], axis=0)
-            centre = 0.5 * (tips["th"] + fingers) if "th" in tips else fingers
-            axis = fingers - tips["th"] if "th" in tips else np.zeros(3)
+            opened, closed = self._open_hand(side, template)
+            thumb, fingers = self._digit_tips(side, template, closed)
+            centre = fingers if thumb is None else 0.5 * (thumb + fingers)
+            axis = np.zeros(3) if thumb is None else fingers - thumb
             norm = float(np.linalg.norm(axis))
-            self._centres[key] = (centre, axis / norm if norm > 1e-6 else np.zeros(3), tips.get("th", centre))
-            self.query.set_configuration(saved)
+            open_thumb, open_fingers = self._digit_tips(side, template, opened)
+            span = np.zeros(3) if open_thumb is None else open_fingers - open_thumb
+            self._centres[key] = (centre, axis / norm if norm > 1e-6 else np.zeros(3), centre if thumb is None else thumb, span)
         return self._centres[key][0]
+
+    def open_span(self, side: str, template: GraspTemplate) -> np.ndarray:
+        """From the thumb tip to the fingers' mean tip of the open hand, in the palm frame (zero
+        without a thumb): what the open digits straddle."""
+        self.grasp_centre(side, template)
+        return self._centres[(side, template.name)][3]
+
+    def palm_contact(self, side: str) -> np.ndarray:
+        """The middle of the palm's contact face (`palm_face`) in the palm frame: what a squeezing
+        palm presses on the object."""
+        face = self.palm_face(side)
+        return np.array([0.5 * (face[:, 0].min() + face[:, 0].max()), face[:, 1].min(), 0.5 * (face[:, 2].min() + face[:, 2].max())])
 
     def thumb_spheres(self, side: str, template: GraspTemplate) -> tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]:
         """The thumb's collision capsules as chains of spheres (centres in the palm frame, radii;
@@ -375,6 +428,15 @@ class GraspSearch:
         parts = _part_planes(obj.convex_parts, rot, centre)
         (open_thumb, open_radii), (closed_thumb, closed_radii) = self.thumb_spheres(side, template)
         palm_face = self.palm_face(side)
+        span = self.open_span(side, template)
+        pads = self._pad_radii(side)
+        # the hand's shells open and closed: what must clear the table at a side face
+        shells = [self._hand_shell(side, values) for values in self._open_hand(side, template)]
+        hand_points, hand_radii = np.concatenate([h.points for h in shells]), np.concatenate([h.radii for h in shells])
+        # two palms squeezing the object (`palm_squeeze`) lie flat on its faces (`_squeeze_palms`);
+        # other grasps put their grasp centre inside it
+        squeezing = palm_squeeze(template)
+        top = self.scene.table.top_z + ext[2]
         # the centre of mass about the centre, world axes: the lateral grid is centred on it, as
         # gravity's torque about a grasp is m g times its distance from it (a bat's lies 18 cm
         # from its middle, toward the barrel)
@@ -400,7 +462,7 @@ class GraspSearch:
                 c1, c2 = float(com @ e1), float(com @ e2)
                 chords = _chords(parts, centre, n, [((c1 + o1 * span1) * e1 + (c2 + o2 * span2) * e2, (o1, o2)) for o1 in offsets for o2 in offsets])
             side_face = abs(n[2]) < 0.5
-            for tilt in (cfg.tilts_deg if side_face else (0.0,)):
+            for tilt in (cfg.tilts_deg if side_face and not squeezing else (0.0,)):
                 t = math.radians(tilt)
                 # palm normal from facing the side (tilt 0) toward facing down (+90°) or up (−90°)
                 r = -n * math.cos(t) + down * math.sin(t) if side_face else -n
@@ -419,6 +481,10 @@ class GraspSearch:
                         # grasp the fingers curl across it from the palm
                         along = float(np.dot(w if template.palm_hold is not None else palm_rot @ closing, squeeze))
                         natural += cfg.opposition_weight * abs(along)
+                        # a pinch's open thumb and fingertips must pass around what they close on (a
+                        # power grasp's digits swing round from the palm resting on the object)
+                        if template.palm_hold is None and not self._straddles(palm_rot @ span, along, squeeze, hull, pads):
+                            continue
                     # at an edge, the digits below the plate (the thumb when the fingers close
                     # down onto it, else the fingers) reach under the overhang
                     under = thumb_tip if squeeze is None or along >= 0.0 else 2.0 * grasp_centre - thumb_tip
@@ -429,6 +495,11 @@ class GraspSearch:
                                 palm = self._edge_palm(rim, centre, target, n, e2, palm_rot, grasp_centre, under, share)
                                 if palm is not None:
                                     poses.append((-natural + 0.01 * abs(o2) - cfg.edge_depth_weight * share, Pose(palm, palm_rot)))
+                        continue
+                    if squeezing:
+                        poses += [(-natural + 0.01 * (abs(o1) + abs(o2)), Pose(palm, palm_rot))
+                                  for (o1, o2), palm in self._squeeze_palms(side, parts, centre, com, n, e1, e2, span1, span2, offsets,
+                                                                            palm_rot, (hand_points, hand_radii), shells[0], top, ext[2])]
                         continue
                     # a power grasp holds the object's middle under the palm; other grasps close
                     # at fractions of its depth, `inward` of the object's own chord along n at each
@@ -462,11 +533,80 @@ class GraspSearch:
                             continue
                         if math.isfinite(shift):
                             palm = palm - shift * direction
-                        if palm[2] < self.scene.table.top_z + 0.01 and not self._beyond_table_edge(palm):
+                        if side_face:
+                            # a hand at a side face of a low object reaches below its top: raised
+                            # until it clears the table, while the grasp centre stays at the side
+                            rise = self._table_rise(palm[None], hand_points @ palm_rot.T, hand_radii)[0]
+                            if palm[2] + float((palm_rot @ grasp_centre)[2]) + rise > top:
+                                continue
+                            palm = palm + np.array([0.0, 0.0, rise])
+                        elif palm[2] < self.scene.table.top_z + 0.01 and not self._beyond_table_edge(palm):
                             continue  # the palm would be inside the table
                         poses.append((-natural + 0.01 * (abs(o1) + abs(o2)) + 0.02 * inward, Pose(palm, palm_rot)))
         poses.sort(key=lambda item: item[0])
-        return [p for _, p in poses]
+        return _distinct([p for _, p in poses])
+
+    def _squeeze_palms(self, side: str, parts: _Polytopes, centre: np.ndarray, com: np.ndarray, n: np.ndarray, e1: np.ndarray,
+                       e2: np.ndarray, span1: float, span2: float, offsets: np.ndarray, palm_rot: np.ndarray,
+                       hand: tuple[np.ndarray, np.ndarray], opened: HandShell, top: float, height: float) -> list[tuple[tuple[float, float], np.ndarray]]:
+        """Palm positions of a squeezing palm (`palm_squeeze`) facing the side with outward normal
+        `n` (e1 up, e2 along the side): the middle of its contact face (`palm_contact`) at heights
+        about the centre of mass, and along the side from the palm flush with one end of it to
+        flush with the other (a palm flush with the end nearer the wrist keeps the wrist, thicker
+        than the palm, beyond the object); raised until the hand (`hand`: open and closed, palm
+        frame) clears the table, where the palm must still cover the side's lower half; then moved
+        along n until the open hand touches the object, `palm_gap` short of it. The palm must be
+        what touches: fingers curled toward the object or a wrist beside it would hold it off.
+        [((o1, o2), palm position)]."""
+        cfg = self.config
+        reference = palm_rot @ self.palm_contact(side)
+        face = self.palm_face(side) @ palm_rot.T  # about the palm origin, world axes
+        along = (face - reference) @ e2
+        first, last = -span2 - float(along.min()), span2 - float(along.max())
+        lateral = [(float(o2), first + (o2 + 0.5) * (last - first)) for o2 in offsets] if last > first else [(0.0, 0.0)]
+        keys = [(float(o1), o2) for o1 in offsets for o2, _ in lateral]
+        palms = np.array([centre + (float(com @ e1) + o1 * span1) * e1 + s * e2 for o1 in offsets for _, s in lateral]) - reference
+        points, radii = hand
+        palms = palms + np.outer(self._table_rise(palms, points @ palm_rot.T, radii), [0.0, 0.0, 1.0])
+        covers = palms[:, 2] + float(face[:, 2].min()) <= top - 0.5 * height
+        r = -palm_rot[:, 1]  # the palm normal, into the object
+        touch = _exit_shifts(parts, palms[:, None, :] + (opened.points @ palm_rot.T)[None], opened.radii, r)
+        palm_touch = _exit_shifts(parts, palms[:, None, :] + face[None], np.zeros(len(face)), r)
+        keep = covers & np.isfinite(palm_touch) & (touch <= palm_touch + cfg.contact_tolerance)
+        return [(key, palm - (t + cfg.palm_gap) * r) for key, palm, t, ok in zip(keys, palms, touch, keep) if ok]
+
+    def _table_rise(self, palms: np.ndarray, points: np.ndarray, radii: np.ndarray) -> np.ndarray:
+        """How far hands at `palms` (m, 3) must rise so that every ball of their shell (`points`
+        turned into world axes about the palm, `radii`) that lies over the table top is
+        `table_clearance` above it; 0 where they already are. (m,)"""
+        t = self.scene.table
+        world = palms[:, None, :] + points[None]
+        over = ((world[..., 0] >= t.near_edge_x - radii) & (world[..., 0] <= t.far_edge_x + radii)
+                & (world[..., 1] >= t.right_edge_y - radii) & (world[..., 1] <= t.left_edge_y + radii))
+        need = np.where(over, t.top_z + self.config.table_clearance - (world[..., 2] - radii), 0.0)
+        return np.maximum(0.0, need.max(axis=1))
+
+    def _pad_radii(self, side: str) -> float:
+        """The thumb's distal pad radius plus the mean of the fingers' (m): how much wider than an
+        object the open thumb and fingertips must be apart to pass around it."""
+        m = self.query.model
+        radius = {c.name: float(m.geom_size[c.distal_geom][0]) for c in self._chains[side]}
+        fingers = [r for f, r in radius.items() if f != "th"]
+        return radius.get("th", 0.0) + (float(np.mean(fingers)) if fingers else 0.0)
+
+    @staticmethod
+    def _straddles(span: np.ndarray, along: float, squeeze: np.ndarray, hull: np.ndarray, pads: float) -> bool:
+        """Whether the open thumb and fingertips, `span` apart (world), lie on either side of the
+        object across the extent the grasp spans: vertically (the squeeze axis), on the same sides
+        as when closed (`along`: the closed closing axis along the squeeze), farther apart than its
+        thickness plus the pads; from above, horizontally, farther apart than the object is wide
+        along their line. A pair that cannot pass around the object cannot close on its far side."""
+        if abs(squeeze[2]) > 0.5:
+            gap = float(np.dot(span, squeeze))
+            return gap * along > 0.0 and abs(gap) >= float(np.ptp(hull @ squeeze)) + pads
+        level = np.array([span[0], span[1], 0.0])
+        width = float(np.linalg.norm(level))
+        return width > 1e-9 and width >= float(np.ptp(hull @ (level / width))) + pads
 
     def _beyond_table_edge(self, point: np.ndarray) -> bool:
         return not bool(self.scene.table.contains(point[:2])[0])
@@ -556,13 +696,17 @@ class GraspSearch:
             return not self.query.in_collision(tolerance=self.config.contact_tolerance)
 
         grasp = None
-        for seed in [*self.seeds.get(side, ()), None]:  # the caller's seeds (e.g. where the hand just was), then home
-            grasp = ik.solve(palm, seed=seed, restarts=0 if seed is not None else 1, rng=np.random.default_rng(0), accept=free_at_palm)
+        # the caller's seeds (e.g. where the hand just was), the arm pose of the last placed candidate
+        # of this search (its neighbours come next: a local solver finds their arm poses from there),
+        # then home with seeded random restarts
+        for seed in [*self.seeds.get(side, ()), *self._placed.get(side, ()), None]:
+            grasp = ik.solve(palm, seed=seed, restarts=0 if seed is not None else cfg.ik_restarts, rng=np.random.default_rng(0), accept=free_at_palm)
             if grasp.success:
                 break
         if not grasp.success:
             self._reject("no collision-free arm pose")
             return None
+        self._placed[side] = (grasp.q,)
 
         def free_at_approach(q: np.ndarray) -> bool:
             self.query.set_arm(side, q)
@@ -629,11 +773,13 @@ class GraspSearch:
         started = time.perf_counter() if started is None else started
         self.query.set_object(object_pose)
         self._object_pose = object_pose
+        self._placed = {}
         home = self.scene.home_configuration()
         tried = 0
         for density in range(1, self.config.refinements + 2):
             per_hand = {side: self.candidates(side, template, object_pose, density) for side in template.hands}
             lead = template.hands[0]
+            mirror = self._side_normals(template.approach[lead], object_pose)[0]  # the lead's side: what the hands are mirrored across
             for i, palm in enumerate(per_hand[lead]):
                 if tried >= limit or time.perf_counter() - started > self.config.time_limit_s:
                     return GraspResult(False, template.name, (), (), 0.0, tried, f"no stable grasp among {tried} candidates (budget)", time.perf_counter() - started)
@@ -642,22 +788,23 @@ class GraspSearch:
                 palms = {lead: palm}
                 for other in template.hands[1:]:
                     # the other hand mirrors the lead's palm through the object's vertical plane
-                    palms[other] = self._mirror_palm(palm, object_pose) if i < len(per_hand[other]) else per_hand[other][0]
+                    palms[other] = self._mirror_palm(palm, object_pose, mirror) if i < len(per_hand[other]) else per_hand[other][0]
                 result = self._evaluate(template, palms)
                 if result is not None:
                     eps, contacts, hands = result
                     return GraspResult(True, template.name, tuple(hands), contacts, eps, tried, "", time.perf_counter() - started)
         return GraspResult(False, template.name, (), (), 0.0, tried, f"no stable grasp among {tried} candidates", time.perf_counter() - started)
 
-    def _mirror_palm(self, palm: Pose, object_pose: TablePose) -> Pose:
-        """The other hand's palm pose, mirrored through the vertical x–z plane through the object's
-        centre. The other hand is the mirror model (reflected through its palm's x = 0 plane, D), so
-        its palm rotation is M R D with M the world mirror: its points M(p + R g) = p' + R' D g."""
-        world_mirror = np.diag([1.0, -1.0, 1.0])
+    def _mirror_palm(self, palm: Pose, object_pose: TablePose, normal: np.ndarray) -> Pose:
+        """The other hand's palm pose, mirrored through the vertical plane through the object's
+        centre with horizontal normal `normal` (the squeezed sides' normal). The other hand is the
+        mirror model (reflected through its palm's x = 0 plane, D), so its palm rotation is M R D
+        with M = I − 2 n nᵀ the world mirror: its points M(p + R g) = p' + R' D g."""
+        n = np.array([normal[0], normal[1], 0.0]) / np.linalg.norm(normal[:2])
+        world_mirror = np.eye(3) - 2.0 * np.outer(n, n)
         palm_mirror = np.diag([-1.0, 1.0, 1.0])
-        pos = palm.pos.copy()
-        pos[1] = 2 * object_pose.y - pos[1]
-        return Pose(pos, world_mirror @ palm.rot @ palm_mirror)
+        centre = np.array([object_pose.x, object_pose.y, palm.pos[2]])
+        return Pose(centre + world_mirror @ (palm.pos - centre), world_mirror @ palm.rot @ palm_mirror)
 
 
 def search_grasps(
@@ -680,7 +827,7 @@ def search_grasps(
     return GraspResult(False, last.grasp_type, (), (), 0.0, total, last.reason, time.perf_counter() - started)
 
 
-def template_from_grasp_type(grasp_type: GraspType, hand_friction: float = 1.0) -> GraspTemplate:
+def template_from_grasp_type(grasp_type: GraspType, hand_friction: float = HAND_FRICTION) -> GraspTemplate:
     """A database grasp type (`pregrasp.knowledge.schema.GraspType`) as a search template."""
     return GraspTemplate(
         name=grasp_type.name,
