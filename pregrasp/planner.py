@@ -36,6 +36,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 
 import mink
+import mujoco
 import numpy as np
 
 from pregrasp.adapt.database import adaptation_config, category_inputs, object_depth, region_bounds, scene_anchors
@@ -53,8 +54,8 @@ from pregrasp.motion.trajectory import JointTrajectory
 from pregrasp.plan import Plan, PlanPhase
 from pregrasp.sim.execute import ExecutionRecord, Phase, execute
 from pregrasp.sim.judge import Rectangle, judge
-from pregrasp.world.kinematics import Pose, SceneQuery, arm_ik, finger_chains
-from pregrasp.world.scene import Scene, TablePose, table_pose_of
+from pregrasp.world.kinematics import FingerChain, Pose, SceneQuery, arm_ik, finger_chains
+from pregrasp.world.scene import Scene, TablePose, table_pose_of, yaw_rotation
 
 STRATEGIES = ("pregrasp", "direct")
 
@@ -681,6 +682,79 @@ class _TrajectoryBuilder:
                 out.update(zip(joints, map(float, direction)))
         return out
 
+    def drag_pads(self, adapted: AdaptedPreshape, object_pose: TablePose) -> list[tuple[FingerChain, np.ndarray, np.ndarray]]:
+        """The touching pads on the object's top and the force each applies to it for a drag by
+        friction (§3.1): the pads' friction must beat the table's, μ_h F ≥ μ_t (m g + F), so
+        F = s μ_t m g / (μ_h − μ_t) (s = `press_force_safety`; μ_h the hand's, μ_t the object's
+        on the table), shared equally, pressed into the top along its inward normal. [(chain,
+        contact point, force on the object)]; empty when no pad is on the top, or when μ_h ≤ μ_t
+        (no press drags the object by friction then)."""
+        obj = self.p.scene.object
+        mu_h, mu_t = HAND_FRICTION, obj.friction
+        if mu_h <= mu_t:
+            return []
+        rot = yaw_rotation(object_pose.yaw)
+        hull = obj.mesh.convex_hull
+        normals = np.asarray(hull.face_normals) @ rot.T
+        centre = np.array([object_pose.x, object_pose.y, self.p.scene.table.top_z + obj.extents[2] / 2])
+        offsets = -np.einsum("ij,ij->i", normals, np.asarray(hull.vertices)[np.asarray(hull.faces)[:, 0]] @ rot.T)
+        pads = []
+        for h in adapted.hands:
+            chains = {c.name: c for c in finger_chains(self.p.scene, h.side)}
+            for c in h.contacts:
+                if not c.in_contact or c.finger not in chains:
+                    continue
+                point = np.asarray(c.object_point)
+                face = int(np.argmax(normals @ (point - centre) + offsets))  # the face the pad lies on
+                if normals[face, 2] > 0.7:
+                    pads.append((chains[c.finger], point, normals[face]))
+        force = self.p.config.press_force_safety * mu_t * obj.mass * GRAVITY / (mu_h - mu_t)
+        return [(chain, point, -force / len(pads) * n) for chain, point, n in pads]
+
+    def _finger_push(self, pads: Sequence[tuple[FingerChain, np.ndarray, np.ndarray]]) -> dict[str, float]:
+        """Finger joint offsets past contact whose servo torques τ = Jᵀ f push each pad with its
+        force f (Δq = K⁻¹ Jᵀ f, J the pad point's Jacobian in the finger's independent joints,
+        followers by their tendon coupling). The arm state of the contact pose must be set."""
+        out: dict[str, float] = {}
+        for chain, point, force in pads:
+            jac = chain.fold_jacobian(self.query.point_jacobian(chain.distal_body, point, chain.dofs))
+            free = [chain.joints[i] for i in chain.free]
+            delta = np.zeros(len(chain.joints))
+            delta[chain.free] = [t / self.p.servo_gains[j] if j in self.p.servo_gains else 0.0 for j, t in zip(free, jac.T @ force)]
+            for follower, leader, ratio in chain.couplings:
+                delta[follower] = ratio * delta[leader]
+            out.update(zip(chain.joints, map(float, delta)))
+        return out
+
+    def _arm_push(self, adapted: AdaptedPreshape, pads: Sequence[tuple[FingerChain, np.ndarray, np.ndarray]],
+                  paths: Mapping[str, np.ndarray], object_pose: TablePose, fingers: Mapping[str, float]) -> dict[str, np.ndarray]:
+        """Each arm's slide path with its joints commanded past the path by the offsets whose
+        servo torques τ = Σ_i J(p_i)ᵀ f_i push the pads with their forces (Δq = K⁻¹ τ, J the pad
+        point's Jacobian in the arm and wrist joints, the points carried along with the palm at
+        each waypoint), within the joint limits. Also sets the query to the contact pose."""
+        m = self.p.scene.model
+        out = {s: p.copy() for s, p in paths.items()}
+        self._sync_query(object_pose)
+        self.query.set_joints(dict(fingers))
+        for h in adapted.hands:
+            own = [(chain, point, force) for chain, point, force in pads if chain.side == h.side]
+            if not own:
+                continue
+            joints = self.robot.ik_joints(h.side)
+            dofs = np.array([m.jnt_dofadr[m.joint(j).id] for j in joints])
+            gains = np.array([self.p.servo_gains[j] for j in joints])
+            limits = np.array([m.joint(j).range for j in joints])
+            self.query.set_arm(h.side, paths[h.side][0])
+            palm0 = self.query.palm_pose(h.side)
+            local = [(chain, palm0.rot.T @ (point - palm0.pos), force) for chain, point, force in own]
+            for k, q in enumerate(paths[h.side]):
+                self.query.set_arm(h.side, q)
+                palm = self.query.palm_pose(h.side)
+                torque = sum(self.query.point_jacobian(chain.distal_body, palm.pos + palm.rot @ p, dofs).T @ f for chain, p, f in local)
+                out[h.side][k] = np.clip(q + torque / gains, limits[:, 0], limits[:, 1])
+        self._sync_query(object_pose)
+        return out
+
     def _pressed(self, adapted: AdaptedPreshape, directions: Mapping[str, float], amount: float) -> dict[str, float]:
         """The adapted fingers commanded `amount` rad (largest joint of each finger) past contact
         into the object (negative: away from it), within the joint limits."""
@@ -724,17 +798,29 @@ class _TrajectoryBuilder:
             self._straight("reach object", "approach", names, contact_q)
             self._dwell("arrive at object", "approach", names)
             directions = self._press_directions(adapted, object_pose)
-            self._straight("press fingers", "squeeze", names, self._pressed(adapted, directions, cfg.press))
+            # the pads on the top press with the force whose friction drags the object (`drag_pads`):
+            # fingers and arm commanded past contact by what their servos need for it
+            pads = self.drag_pads(adapted, object_pose)
+            pressed = self._pressed(adapted, directions, cfg.press)
+            m = self.p.scene.model
+            for joint, offset in self._finger_push(pads).items():
+                pressed[joint] = float(np.clip(pressed[joint] + offset, *m.joint(joint).range))
+            paths = {s: np.array(slide.arm_paths[s]) for s in sides}
+            pushed = self._arm_push(adapted, pads, paths, object_pose, pressed)
+            self._straight("press fingers", "squeeze", names,
+                           {**pressed, **{k: v for s in sides for k, v in self._ik_joint_values(s, pushed[s][0]).items()}})
             self._dwell("hold press", "squeeze", names)
             waypoints = np.array([
-                np.concatenate([np.concatenate([slide.arm_paths[s][k], self._vector(self.robot.finger_joints(s))]) for s in sides])
+                np.concatenate([np.concatenate([pushed[s][k], self._vector(self.robot.finger_joints(s))]) for s in sides])
                 for k in range(len(slide.object_poses))
             ])
             step = float(np.hypot(slide.object_poses[1].x - slide.object_poses[0].x, slide.object_poses[1].y - slide.object_poses[0].y)) if len(slide.object_poses) > 1 else 0.0
             self._through("slide", "slide", names, waypoints, max(step / cfg.slide_speed, self.dt), object_moves=True)
             self._dwell("arrive at slide end", "slide", names)
             # open away from the object (the template may lie inside it: returning there would press harder)
-            self._straight("release", "release", names, self._pressed(adapted, directions, -cfg.press))
+            self._straight("release", "release", names,
+                           {**self._pressed(adapted, directions, -cfg.press),
+                            **{k: v for s in sides for k, v in self._ik_joint_values(s, paths[s][-1]).items()}})
             self._retreat(sides, names, slide.expected_end)
             object_pose = landed
 
@@ -887,11 +973,14 @@ def _servo_speed_limits(scene: Scene, robot, margin: float = 0.5) -> dict[str, f
 
 
 def _servo_gains(scene: Scene, robot) -> dict[str, float]:
-    """Per arm and wrist joint, its position servo's gain kp (N m/rad), from the model."""
+    """Per arm, wrist and finger joint with a position servo of its own, the servo's gain kp
+    (N m/rad), from the model (a tendon-coupled follower has none)."""
     m = scene.model
-    joints = {j for s in robot.sides for j in robot.ik_joints(s)}
+    joints = {j for s in robot.sides for j in (*robot.ik_joints(s), *robot.finger_joints(s))}
     out = {}
     for a in range(m.nu):
+        if m.actuator_trntype[a] != mujoco.mjtTrn.mjTRN_JOINT:
+            continue
         joint = m.joint(int(m.actuator_trnid[a, 0]))
         if joint.name in joints and m.actuator_gainprm[a, 0] > 0:
             out[joint.name] = float(m.actuator_gainprm[a, 0])

@@ -483,7 +483,7 @@ class GraspSearch:
                         natural += cfg.opposition_weight * abs(along)
                         # a pinch's open thumb and fingertips must pass around what they close on (a
                         # power grasp's digits swing round from the palm resting on the object)
-                        if template.palm_hold is None and not self._straddles(palm_rot @ span, along, squeeze, hull, pads):
+                        if edge and not self._straddles(palm_rot @ span, along, squeeze, hull, pads):
                             continue
                     # at an edge, the digits below the plate (the thumb when the fingers close
                     # down onto it, else the fingers) reach under the overhang
@@ -527,7 +527,7 @@ class GraspSearch:
                         cleared = _exit_shifts(parts, palms[:, None, :] + (open_thumb @ palm_rot.T)[None], open_radii, direction)
                         reached = _exit_shifts(parts, palms[:, None, :] + (closed_thumb @ palm_rot.T)[None], closed_radii, direction)
                         shifts = np.maximum(cleared, np.minimum(0.0, reached))
-                        keep = np.ones(len(keys), dtype=bool)
+                        keep = self._straddle_mask(parts, targets, palm_rot @ span, pads) if squeeze is not None else np.ones(len(keys), dtype=bool)
                     for (inward, o1, o2), palm, shift, ok in zip(keys, palms, shifts, keep):
                         if not ok:
                             continue
@@ -596,17 +596,27 @@ class GraspSearch:
 
     @staticmethod
     def _straddles(span: np.ndarray, along: float, squeeze: np.ndarray, hull: np.ndarray, pads: float) -> bool:
-        """Whether the open thumb and fingertips, `span` apart (world), lie on either side of the
-        object across the extent the grasp spans: vertically (the squeeze axis), on the same sides
-        as when closed (`along`: the closed closing axis along the squeeze), farther apart than its
-        thickness plus the pads; from above, horizontally, farther apart than the object is wide
-        along their line. A pair that cannot pass around the object cannot close on its far side."""
-        if abs(squeeze[2]) > 0.5:
-            gap = float(np.dot(span, squeeze))
-            return gap * along > 0.0 and abs(gap) >= float(np.ptp(hull @ squeeze)) + pads
+        """At an edge: whether the open thumb and fingertips, `span` apart (world), lie on either
+        side of the plate across its thickness (the vertical squeeze axis), on the same sides as
+        when closed (`along`: the closed closing axis along the squeeze), farther apart than the
+        thickness plus the pads. A pair that cannot pass around the object cannot close on it."""
+        gap = float(np.dot(span, squeeze))
+        return gap * along > 0.0 and abs(gap) >= float(np.ptp(hull @ squeeze)) + pads
+
+    @staticmethod
+    def _straddle_mask(parts: _Polytopes, targets: np.ndarray, span: np.ndarray, pads: float) -> np.ndarray:
+        """From above: for each grasp target, whether the open thumb and fingertips (`span` apart,
+        world) are horizontally farther apart than the object's own chord (its collision parts)
+        along their line through the target, plus the pads (a 17.5 cm book does not pass between
+        digits 11 cm apart; a bat's 3 cm handle does where its 6.6 cm barrel would not)."""
         level = np.array([span[0], span[1], 0.0])
         width = float(np.linalg.norm(level))
-        return width > 1e-9 and width >= float(np.ptp(hull @ (level / width))) + pads
+        if width < 1e-9:
+            return np.zeros(len(targets), dtype=bool)
+        lo, hi = _line_intervals(parts, targets, level / width)
+        hit = lo <= hi
+        chord = np.where(hit, hi, -math.inf).max(axis=1) - np.where(hit, lo, math.inf).min(axis=1)
+        return ~hit.any(axis=1) | (width >= chord + pads)
 
     def _beyond_table_edge(self, point: np.ndarray) -> bool:
         return not bool(self.scene.table.contains(point[:2])[0])

@@ -1,0 +1,139 @@
+"""Grasps of heavy boxes: two palms squeezing a low box, open digits that must pass around an
+object, the palms' press through the arms' servos, and the pads' press of a drag by friction."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from pregrasp.grasp.contacts import GRAVITY, GraspContact, carries_weight
+from pregrasp.grasp.search import GraspSearch, _exit_shifts, _part_planes, template_from_grasp_type
+from pregrasp.knowledge.loader import load_database
+from pregrasp.planner import Planner, PlannerConfig, _TrajectoryBuilder
+from pregrasp.world.kinematics import SceneQuery
+from pregrasp.world.objects import load_library_object
+from pregrasp.world.scene import TablePose, scene_for, yaw_rotation
+
+# a 24 x 17.5 x 6 cm, 1.5 kg book in front of the body, turned by 0.27 rad, and straight
+BOOK_TURNED = TablePose(0.60, -0.05, 0.27)
+BOOK_STRAIGHT = TablePose(0.60, 0.0, 0.0)
+
+
+@pytest.fixture(scope="module")
+def db():
+    return load_database()
+
+
+@pytest.fixture(scope="module")
+def book():
+    scene = scene_for(load_library_object("dictionary"))
+    return scene, GraspSearch(SceneQuery(scene))
+
+
+def test_squeezing_palms_lie_flat_on_the_faces_of_a_turned_low_box_clear_of_the_table(book, db):
+    scene, search = book
+    template = template_from_grasp_type(db.grasp_types["two_handed_side_grasp"])
+    search.query.set_configuration(scene.home_configuration(), BOOK_TURNED)
+    palms = search.candidates("right", template, BOOK_TURNED, 1)
+    assert palms
+    rot = yaw_rotation(BOOK_TURNED.yaw)
+    face = rot @ np.array([0.0, -1.0, 0.0])  # the book's own right face
+    centre = np.array([BOOK_TURNED.x, BOOK_TURNED.y, scene.table.top_z + 0.03])
+    parts = _part_planes(scene.object.convex_parts, rot, centre)
+    opened, closed = search._open_hand("right", template)
+    shells = [search._hand_shell("right", opened), search._hand_shell("right", closed)]
+    for palm in palms:
+        assert np.allclose(-palm.rot[:, 1], -face, atol=1e-9)  # the palm faces the face, untilted
+        lowest = min(float(np.min(s.world_points(palm)[:, 2] - s.radii)) for s in shells)
+        assert lowest == pytest.approx(scene.table.top_z + search.config.table_clearance, abs=1e-6)  # 6 cm: raised to clear the table
+        # the open hand is `palm_gap` from the book, the palm's contact face on the book's side
+        shift = _exit_shifts(parts, shells[0].world_points(palm)[None], shells[0].radii, -face)[0]
+        assert shift == pytest.approx(-search.config.palm_gap, abs=1e-9)
+        contact = palm.pos + palm.rot @ search.palm_contact("right")
+        assert float(np.dot(contact - centre, face)) == pytest.approx(0.0875 + search.config.palm_gap, abs=1e-6)
+        face_points = search.palm_face("right") @ palm.rot.T + palm.pos
+        assert face_points[:, 2].min() <= scene.table.top_z + 0.03  # the palm covers the lower half of the side
+    # the left palm mirrors the right one through the book's own mid-plane: on its left face
+    left = search._mirror_palm(palms[0], BOOK_TURNED, face)
+    contact = left.pos + left.rot @ search.palm_contact("left")
+    assert float(np.dot(contact - centre, face)) == pytest.approx(-(0.0875 + search.config.palm_gap), abs=1e-6)
+
+
+def test_open_digits_that_cannot_pass_around_the_box_give_no_candidates(book, db):
+    scene, search = book
+    # the wide top grasp opens ~11 cm: it cannot span the book's 17.5 cm from above
+    template = template_from_grasp_type(db.grasp_types["top_span_grasp"])
+    search.query.set_configuration(scene.home_configuration(), BOOK_STRAIGHT)
+    assert search.candidates("right", template, BOOK_STRAIGHT, 2) == []
+    # a 6 cm wide stapler passes between the open thumb and fingertips of the top grasp
+    stapler = scene_for(load_library_object("stapler"))
+    other = GraspSearch(SceneQuery(stapler))
+    pose = TablePose(0.55, -0.35, 0.0)
+    other.query.set_configuration(stapler.home_configuration(), pose)
+    assert other.candidates("right", template_from_grasp_type(db.grasp_types["top_grasp"]), pose, 1)
+
+
+def test_palms_press_with_the_force_that_carries_the_weight(db):
+    template = template_from_grasp_type(db.grasp_types["two_handed_side_grasp"])
+    depths = {}
+    for name in ("dictionary", "food_container"):
+        planner = Planner(scene_for(load_library_object(name)), db, PlannerConfig(physics_check=False))
+        planner.query.set_configuration(planner.home, BOOK_STRAIGHT)
+        grasp = planner.grasps.search(template, BOOK_STRAIGHT)
+        assert grasp.success, grasp.reason
+        assert {c.part for c in grasp.contacts} >= {"palm"}
+        builder = _TrajectoryBuilder(planner, 0)
+        for h in grasp.hands:
+            builder.state.update(builder._ik_joint_values(h.side, h.arm_q))
+        builder._sync_query(BOOK_STRAIGHT)
+        palm = planner.query.palm_pose("right")
+        depths[name] = builder.palm_depth("right", palm.pos + palm.rot @ planner.grasps.palm_contact("right"), -palm.rot[:, 1], 2)
+    # a light box needs less than the 1 cm minimum; 1.5 kg: 2 x 14.7 N per palm through ~0.5 mm/N of servos
+    assert depths["food_container"] == pytest.approx(PlannerConfig().palm_press)
+    assert 0.011 < depths["dictionary"] < 0.03
+
+
+def test_an_unbounded_push_does_not_break_the_weight_check():
+    scene = scene_for(load_library_object("food_container"))
+    query = SceneQuery(scene)
+    query.set_configuration(scene.home_configuration(), BOOK_STRAIGHT)
+    z = scene.table.top_z + 0.035
+    # two palms squeezing the box's side faces, one of them pushing along a finger (no joint loaded)
+    contacts = [GraspContact("right", "palm", (0.6, -0.06, z), (0.0, 1.0, 0.0), 0.0, math.inf),
+                GraspContact("left", "palm", (0.6, 0.06, z), (0.0, -1.0, 0.0), 0.0, 40.0)]
+    assert carries_weight(query, contacts, 1.0)
+
+
+def test_pads_dragging_a_heavy_book_press_with_the_force_whose_friction_beats_the_table(db):
+    """Four pads on the book's top: together 2 μ_t m g / (μ_h − μ_t) (19.6 N for 1.5 kg, μ_t 0.4,
+    μ_h 1), straight down; the arm's and fingers' servos commanded past contact by K⁻¹ Jᵀ f push
+    the pads with just that force (the arm's offset, back through its Jacobian and gains)."""
+    from types import SimpleNamespace
+
+    from pregrasp.adapt.fingers import FingerContact
+
+    scene = scene_for(load_library_object("dictionary"))
+    planner = Planner(scene, db, PlannerConfig(physics_check=False))
+    builder = _TrajectoryBuilder(planner, 0)
+    builder._sync_query(BOOK_STRAIGHT)
+    top = scene.table.top_z + 0.06
+    contacts = tuple(FingerContact(f, 0.0, (0.6 + 0.01 * k, -0.05, top), (0.6 + 0.01 * k, -0.05, top), True)
+                     for k, f in enumerate(("ff", "mf", "rf", "lf")))
+    adapted = SimpleNamespace(hands=(SimpleNamespace(side="right", contacts=contacts),))
+    pads = builder.drag_pads(adapted, BOOK_STRAIGHT)
+    total = sum(f for _, _, f in pads)
+    expected = 2.0 * 0.4 * 1.5 * GRAVITY / (1.0 - 0.4)
+    assert len(pads) == 4
+    assert total == pytest.approx([0.0, 0.0, -expected], abs=1e-9)
+    fingers = builder._finger_push(pads)
+    assert any(abs(v) > 1e-3 for v in fingers.values())
+    arm = builder.robot.ik_joints("right")
+    start = np.array([builder.state[j] for j in arm])
+    pushed = builder._arm_push(adapted, pads, {"right": start[None]}, BOOK_STRAIGHT, {})
+    m = scene.model
+    dofs = np.array([m.jnt_dofadr[m.joint(j).id] for j in arm])
+    torque = sum(planner.query.point_jacobian(c.distal_body, p, dofs).T @ f for c, p, f in pads)
+    gains = np.array([planner.servo_gains[j] for j in arm])
+    assert np.allclose((pushed["right"][0] - start) * gains, torque, atol=1e-6)
