@@ -714,7 +714,7 @@ class _TrajectoryBuilder:
     def _finger_push(self, pads: Sequence[tuple[FingerChain, np.ndarray, np.ndarray]]) -> dict[str, float]:
         """Finger joint offsets past contact whose servo torques τ = Jᵀ f push each pad with its
         force f (Δq = K⁻¹ Jᵀ f, J the pad point's Jacobian in the finger's independent joints,
-        followers by their tendon coupling). The arm state of the contact pose must be set."""
+        followers by their tendon coupling), at the query's current state (the contact pose)."""
         out: dict[str, float] = {}
         for chain, point, force in pads:
             jac = chain.fold_jacobian(self.query.point_jacobian(chain.distal_body, point, chain.dofs))
@@ -802,6 +802,8 @@ class _TrajectoryBuilder:
             # fingers and arm commanded past contact by what their servos need for it
             pads = self.drag_pads(adapted, object_pose)
             pressed = self._pressed(adapted, directions, cfg.press)
+            self._sync_query(object_pose)  # the hand at the contact, its fingers as adapted: the pads' Jacobians
+            self.query.set_joints({k: v for h in adapted.hands for k, v in h.hand_q.items()})
             m = self.p.scene.model
             for joint, offset in self._finger_push(pads).items():
                 pressed[joint] = float(np.clip(pressed[joint] + offset, *m.joint(joint).range))
