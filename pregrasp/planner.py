@@ -36,13 +36,15 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 
 import mink
+import mujoco
 import numpy as np
 
 from pregrasp.adapt.database import adaptation_config, category_inputs, object_depth, region_bounds, scene_anchors
 from pregrasp.adapt.preshapes import AdaptedPreshape, PreshapeAdapter, adapt_preshapes
 from pregrasp.adapt.rating import ManipulationWeights, manipulation_score
 from pregrasp.classify.classifier import classify
-from pregrasp.grasp.search import GraspResult, GraspSearch, GraspSearchConfig, HandGrasp, template_from_grasp_type
+from pregrasp.grasp.contacts import GRAVITY
+from pregrasp.grasp.search import HAND_FRICTION, GraspResult, GraspSearch, GraspSearchConfig, HandGrasp, template_from_grasp_type
 from pregrasp.knowledge.regions import RegionBounds, resolve_region
 from pregrasp.knowledge.schema import ObjectCategory, TemplateDatabase
 from pregrasp.manipulate.slide import SlideConfig, SlidePlan, SlidePlanner
@@ -52,8 +54,8 @@ from pregrasp.motion.trajectory import JointTrajectory
 from pregrasp.plan import Plan, PlanPhase
 from pregrasp.sim.execute import ExecutionRecord, Phase, execute
 from pregrasp.sim.judge import DROP_MAX_M, LIFT_MIN_M, Rectangle, judge
-from pregrasp.world.kinematics import Pose, SceneQuery, arm_ik, finger_chains
-from pregrasp.world.scene import Scene, TablePose, table_pose_of
+from pregrasp.world.kinematics import FingerChain, Pose, SceneQuery, arm_ik, finger_chains
+from pregrasp.world.scene import Scene, TablePose, table_pose_of, yaw_rotation
 
 STRATEGIES = ("pregrasp", "direct")
 
@@ -76,7 +78,8 @@ class PlannerConfig:
     slide_speed: float = 0.05  # m/s of the object during the slide
     lift_speed: float = 0.05  # m/s of the palms during the lift
     squeeze: float = 0.2  # rad: grasp fingers commanded past contact along their closing direction so the servos grip
-    palm_press: float = 0.01  # m: with two hands, the palms are commanded this far into the object along their normals
+    palm_press: float = 0.01  # m: with two hands, the palms are commanded at least this far into the object along their normals
+    press_force_safety: float = 2.0  # palms and dragging pads press with this multiple of the normal force that just does the job
     arm_speed: float = 0.5  # free and approach motions at this fraction of the joint velocity limits (the servos lag v × damping / kp and saturate)
     press: float = 0.2  # rad: slide fingers commanded past contact into the object so that they press while dragging
     adaptation_preshapes: int = 4  # adapted preshapes tried, best first
@@ -128,6 +131,7 @@ class Planner:
         self.anchors = scene_anchors(scene)
         self.settle_s = _servo_settle_time(scene, self.robot)  # robot properties, read from the model once
         self.servo_speed = _servo_speed_limits(scene, self.robot)
+        self.servo_gains = _servo_gains(scene, self.robot)
         self.home = scene.home_configuration()
         self._names = list(scene.joint_names)
         self._reset(self.home)
@@ -717,6 +721,79 @@ class _TrajectoryBuilder:
                 out.update(zip(joints, map(float, direction)))
         return out
 
+    def drag_pads(self, adapted: AdaptedPreshape, object_pose: TablePose) -> list[tuple[FingerChain, np.ndarray, np.ndarray]]:
+        """The touching pads on the object's top and the force each applies to it for a drag by
+        friction (§3.1): the pads' friction must beat the table's, μ_h F ≥ μ_t (m g + F), so
+        F = s μ_t m g / (μ_h − μ_t) (s = `press_force_safety`; μ_h the hand's, μ_t the object's
+        on the table), shared equally, pressed into the top along its inward normal. [(chain,
+        contact point, force on the object)]; empty when no pad is on the top, or when μ_h ≤ μ_t
+        (no press drags the object by friction then)."""
+        obj = self.p.scene.object
+        mu_h, mu_t = HAND_FRICTION, obj.friction
+        if mu_h <= mu_t:
+            return []
+        rot = yaw_rotation(object_pose.yaw)
+        hull = obj.mesh.convex_hull
+        normals = np.asarray(hull.face_normals) @ rot.T
+        centre = np.array([object_pose.x, object_pose.y, self.p.scene.table.top_z + obj.extents[2] / 2])
+        offsets = -np.einsum("ij,ij->i", normals, np.asarray(hull.vertices)[np.asarray(hull.faces)[:, 0]] @ rot.T)
+        pads = []
+        for h in adapted.hands:
+            chains = {c.name: c for c in finger_chains(self.p.scene, h.side)}
+            for c in h.contacts:
+                if not c.in_contact or c.finger not in chains:
+                    continue
+                point = np.asarray(c.object_point)
+                face = int(np.argmax(normals @ (point - centre) + offsets))  # the face the pad lies on
+                if normals[face, 2] > 0.7:
+                    pads.append((chains[c.finger], point, normals[face]))
+        force = self.p.config.press_force_safety * mu_t * obj.mass * GRAVITY / (mu_h - mu_t)
+        return [(chain, point, -force / len(pads) * n) for chain, point, n in pads]
+
+    def _finger_push(self, pads: Sequence[tuple[FingerChain, np.ndarray, np.ndarray]]) -> dict[str, float]:
+        """Finger joint offsets past contact whose servo torques τ = Jᵀ f push each pad with its
+        force f (Δq = K⁻¹ Jᵀ f, J the pad point's Jacobian in the finger's independent joints,
+        followers by their tendon coupling), at the query's current state (the contact pose)."""
+        out: dict[str, float] = {}
+        for chain, point, force in pads:
+            jac = chain.fold_jacobian(self.query.point_jacobian(chain.distal_body, point, chain.dofs))
+            free = [chain.joints[i] for i in chain.free]
+            delta = np.zeros(len(chain.joints))
+            delta[chain.free] = [t / self.p.servo_gains[j] if j in self.p.servo_gains else 0.0 for j, t in zip(free, jac.T @ force)]
+            for follower, leader, ratio in chain.couplings:
+                delta[follower] = ratio * delta[leader]
+            out.update(zip(chain.joints, map(float, delta)))
+        return out
+
+    def _arm_push(self, adapted: AdaptedPreshape, pads: Sequence[tuple[FingerChain, np.ndarray, np.ndarray]],
+                  paths: Mapping[str, np.ndarray], object_pose: TablePose, fingers: Mapping[str, float]) -> dict[str, np.ndarray]:
+        """Each arm's slide path with its joints commanded past the path by the offsets whose
+        servo torques τ = Σ_i J(p_i)ᵀ f_i push the pads with their forces (Δq = K⁻¹ τ, J the pad
+        point's Jacobian in the arm and wrist joints, the points carried along with the palm at
+        each waypoint), within the joint limits. Also sets the query to the contact pose."""
+        m = self.p.scene.model
+        out = {s: p.copy() for s, p in paths.items()}
+        self._sync_query(object_pose)
+        self.query.set_joints(dict(fingers))
+        for h in adapted.hands:
+            own = [(chain, point, force) for chain, point, force in pads if chain.side == h.side]
+            if not own:
+                continue
+            joints = self.robot.ik_joints(h.side)
+            dofs = np.array([m.jnt_dofadr[m.joint(j).id] for j in joints])
+            gains = np.array([self.p.servo_gains[j] for j in joints])
+            limits = np.array([m.joint(j).range for j in joints])
+            self.query.set_arm(h.side, paths[h.side][0])
+            palm0 = self.query.palm_pose(h.side)
+            local = [(chain, palm0.rot.T @ (point - palm0.pos), force) for chain, point, force in own]
+            for k, q in enumerate(paths[h.side]):
+                self.query.set_arm(h.side, q)
+                palm = self.query.palm_pose(h.side)
+                torque = sum(self.query.point_jacobian(chain.distal_body, palm.pos + palm.rot @ p, dofs).T @ f for chain, p, f in local)
+                out[h.side][k] = np.clip(q + torque / gains, limits[:, 0], limits[:, 1])
+        self._sync_query(object_pose)
+        return out
+
     def _pressed(self, adapted: AdaptedPreshape, directions: Mapping[str, float], amount: float) -> dict[str, float]:
         """The adapted fingers commanded `amount` rad (largest joint of each finger) past contact
         into the object (negative: away from it), within the joint limits."""
@@ -762,17 +839,31 @@ class _TrajectoryBuilder:
             self._straight("reach object", "approach", names, contact_q)
             self._dwell("arrive at object", "approach", names)
             directions = self._press_directions(adapted, object_pose)
-            self._straight("press fingers", "squeeze", names, self._pressed(adapted, directions, cfg.press))
+            # the pads on the top press with the force whose friction drags the object (`drag_pads`):
+            # fingers and arm commanded past contact by what their servos need for it
+            pads = self.drag_pads(adapted, object_pose)
+            pressed = self._pressed(adapted, directions, cfg.press)
+            self._sync_query(object_pose)  # the hand at the contact, its fingers as adapted: the pads' Jacobians
+            self.query.set_joints({k: v for h in adapted.hands for k, v in h.hand_q.items()})
+            m = self.p.scene.model
+            for joint, offset in self._finger_push(pads).items():
+                pressed[joint] = float(np.clip(pressed[joint] + offset, *m.joint(joint).range))
+            paths = {s: np.array(slide.arm_paths[s]) for s in sides}
+            pushed = self._arm_push(adapted, pads, paths, object_pose, pressed)
+            self._straight("press fingers", "squeeze", names,
+                           {**pressed, **{k: v for s in sides for k, v in self._ik_joint_values(s, pushed[s][0]).items()}})
             self._dwell("hold press", "squeeze", names)
             waypoints = np.array([
-                np.concatenate([np.concatenate([slide.arm_paths[s][k], self._vector(self.robot.finger_joints(s))]) for s in sides])
+                np.concatenate([np.concatenate([pushed[s][k], self._vector(self.robot.finger_joints(s))]) for s in sides])
                 for k in range(len(slide.object_poses))
             ])
             step = float(np.hypot(slide.object_poses[1].x - slide.object_poses[0].x, slide.object_poses[1].y - slide.object_poses[0].y)) if len(slide.object_poses) > 1 else 0.0
             self._through("slide", "slide", names, waypoints, max(step / cfg.slide_speed, self.dt), object_moves=True)
             self._dwell("arrive at slide end", "slide", names)
             # open away from the object (the template may lie inside it: returning there would press harder)
-            self._straight("release", "release", names, self._pressed(adapted, directions, -cfg.press))
+            self._straight("release", "release", names,
+                           {**self._pressed(adapted, directions, -cfg.press),
+                            **{k: v for s in sides for k, v in self._ik_joint_values(s, paths[s][-1]).items()}})
             self._retreat(sides, names, slide.expected_end)
             object_pose = landed
 
@@ -813,7 +904,7 @@ class _TrajectoryBuilder:
         self._straight("retreat", "retreat", names, goal)
 
     def _press_palms(self, hands: Sequence[HandGrasp], names: Sequence[str], object_pose: TablePose) -> None:
-        """Move each palm `palm_press` m along its normal, into the object: with two hands the
+        """Move each palm along its normal, into the object, by `palm_depth`: with two hands the
         palms squeeze the object between them (physics: finger servos alone press ~1–5 N per
         digit, and the arms' soft distal joints give way ~7 mm, which drops a heavy box)."""
         goal = {}
@@ -821,12 +912,34 @@ class _TrajectoryBuilder:
         for h in hands:
             palm = self.query.palm_pose(h.side)
             normal = -palm.rot[:, 1]  # palm frame y = −r, r the palm normal
-            target = Pose(palm.pos + self.p.config.palm_press * normal, palm.rot)
+            depth = self.palm_depth(h.side, palm.pos + palm.rot @ self.p.grasps.palm_contact(h.side), normal, len(hands))
+            target = Pose(palm.pos + depth * normal, palm.rot)
             result = arm_ik(self.robot, h.side).solve(target, seed=self._vector(self.robot.ik_joints(h.side)), max_iterations=40)
             if not result.success:
                 raise PlanningFailure(f"the {h.side} palm cannot press the object")
             goal.update(self._ik_joint_values(h.side, result.q))
         self._straight("press palms", "close", names, goal)
+
+    def arm_compliance(self, side: str, point: np.ndarray, direction: np.ndarray) -> float:
+        """The compliance (m/N) of the `side` arm's and wrist's position servos at `point` of its
+        palm along the unit `direction`: c = dᵀ J K⁻¹ Jᵀ d, J the point's Jacobian in the arm and
+        wrist joints at the current state, K their servo gains (a force F along d moves the point
+        F c back from where the servos are commanded)."""
+        m = self.p.scene.model
+        joints = self.robot.ik_joints(side)
+        dofs = np.array([m.jnt_dofadr[m.joint(j).id] for j in joints])
+        jac = self.query.point_jacobian(m.body(self.robot.palm_body(side)).id, point, dofs)
+        return float(direction @ jac @ np.diag([1.0 / self.p.servo_gains[j] for j in joints]) @ jac.T @ direction)
+
+    def palm_depth(self, side: str, point: np.ndarray, normal: np.ndarray, palms: int) -> float:
+        """How far (m) a palm is commanded into the object (at least `palm_press`) so that its
+        position servos press it with the force whose friction carries the object, times
+        `press_force_safety`: F = s m g / (palms μ), μ the hand's friction, through the servos'
+        compliance along the palm normal at its contact point (`arm_compliance`) (physics: a
+        1.5 kg book squeezed by two palms 1 cm deep, ~10 N each, slid out of them; 1.5 cm,
+        ~19 N, lifted it)."""
+        force = self.p.config.press_force_safety * self.p.scene.object.mass * GRAVITY / (palms * HAND_FRICTION)
+        return max(self.p.config.palm_press, force * self.arm_compliance(side, point, normal))
 
     def _wrist_locked_ik(self, side: str, q: np.ndarray):
         """The arm's IK solver with the wrist joints held at their values in `q` (physics: the
@@ -899,6 +1012,21 @@ def _servo_speed_limits(scene: Scene, robot, margin: float = 0.5) -> dict[str, f
         force = float(np.max(np.abs(m.actuator_forcerange[a]))) if m.actuator_forcelimited[a] else np.inf
         if joint.name in arm and damping > 0 and np.isfinite(force):
             out[joint.name] = margin * force / damping
+    return out
+
+
+def _servo_gains(scene: Scene, robot) -> dict[str, float]:
+    """Per arm, wrist and finger joint with a position servo of its own, the servo's gain kp
+    (N m/rad), from the model (a tendon-coupled follower has none)."""
+    m = scene.model
+    joints = {j for s in robot.sides for j in (*robot.ik_joints(s), *robot.finger_joints(s))}
+    out = {}
+    for a in range(m.nu):
+        if m.actuator_trntype[a] != mujoco.mjtTrn.mjTRN_JOINT:
+            continue
+        joint = m.joint(int(m.actuator_trnid[a, 0]))
+        if joint.name in joints and m.actuator_gainprm[a, 0] > 0:
+            out[joint.name] = float(m.actuator_gainprm[a, 0])
     return out
 
 
