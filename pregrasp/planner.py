@@ -36,12 +36,14 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 
 import mink
+import mujoco
 import numpy as np
 
 from pregrasp.adapt.database import adaptation_config, category_inputs, object_depth, region_bounds, scene_anchors
-from pregrasp.adapt.preshapes import AdaptedPreshape, PreshapeAdapter, adapt_preshapes
+from pregrasp.adapt.preshapes import HAND_FRICTION, AdaptedPreshape, PreshapeAdapter, adapt_preshapes
 from pregrasp.adapt.rating import ManipulationWeights, manipulation_score
 from pregrasp.classify.classifier import classify
+from pregrasp.grasp.contacts import GRAVITY
 from pregrasp.grasp.search import GraspResult, GraspSearch, GraspSearchConfig, HandGrasp, template_from_grasp_type
 from pregrasp.knowledge.regions import RegionBounds, resolve_region
 from pregrasp.knowledge.schema import ObjectCategory, TemplateDatabase
@@ -76,7 +78,8 @@ class PlannerConfig:
     slide_speed: float = 0.05  # m/s of the object during the slide
     lift_speed: float = 0.05  # m/s of the palms during the lift
     squeeze: float = 0.2  # rad: grasp fingers commanded past contact along their closing direction so the servos grip
-    palm_press: float = 0.01  # m: with two hands, the palms are commanded this far into the object along their normals
+    palm_press: float = 0.01  # m: with two hands, the palms are commanded at least this far into the object along their normals
+    press_safety: float = 1.5  # ... and deep enough to press with this multiple of the normal force friction needs to carry the object
     arm_speed: float = 0.5  # free and approach motions at this fraction of the joint velocity limits (the servos lag v × damping / kp and saturate)
     press: float = 0.2  # rad: slide fingers commanded past contact into the object so that they press while dragging
     adaptation_preshapes: int = 4  # adapted preshapes tried, best first
@@ -124,6 +127,7 @@ class Planner:
         self.anchors = scene_anchors(scene)
         self.settle_s = _servo_settle_time(scene, self.robot)  # robot properties, read from the model once
         self.servo_speed = _servo_speed_limits(scene, self.robot)
+        self.servo_stiffness = {side: _servo_stiffness(scene, self.robot, side) for side in self.robot.sides}
         self.home = scene.home_configuration()
         self._names = list(scene.joint_names)
         self._reset(self.home)
@@ -225,6 +229,11 @@ class Planner:
             for adapted in adaptation.adapted:
                 if adapted.name in tried_preshapes:
                     continue  # the best adaptation of each preshape; worse ones of the same preshape add little
+                if self._tips_everywhere(adapted, current, category):
+                    # contacts too high to push the object without tipping it: a worse-rated
+                    # adaptation of the same preshape may touch it lower (retargeted to its bottom)
+                    failures.append(f"{adapted.name}: its contacts are too high to slide the object without tipping it")
+                    continue
                 tried_preshapes.add(adapted.name)
                 if len(tried_preshapes) > self.config.adaptation_preshapes or self._budget_left(started) <= 0:
                     break
@@ -345,6 +354,23 @@ class Planner:
         if target is not None:
             return self.slider.plan_to(sides, arm_q, hand_q, pose, target, lag)
         return self.slider.plan(sides, arm_q, hand_q, pose, bounds, rng)
+
+    def _tips_everywhere(self, adapted: AdaptedPreshape, pose: TablePose, category: ObjectCategory) -> bool:
+        """Whether a push at the adaptation's contact height h would tip the object
+        (`SlidePlanner.tips_over`: μ h (d·n_e) > r_e) toward the nearest point and the corners of
+        the final region of each of its manipulations, so that its slides would all be refused."""
+        self.query.set_configuration(self.home, pose)
+        for h in adapted.hands:
+            self.query.set_arm(h.side, np.asarray(h.arm_q))
+            self.query.set_joints(dict(h.hand_q))
+        height = self.slider.contact_height([h.side for h in adapted.hands])
+        for manipulation in self.db.final_manipulations(category, category.preshape(adapted.name)):
+            b = region_bounds(self.db, manipulation.final_region, self.scene, pose)
+            near = (min(max(pose.x, b.x_min), b.x_max), min(max(pose.y, b.y_min), b.y_max))
+            for x, y in (near, (b.x_min, b.y_min), (b.x_min, b.y_max), (b.x_max, b.y_min), (b.x_max, b.y_max)):
+                if not self.slider.tips_over(pose, TablePose(x, y, pose.yaw), height):
+                    return False
+        return True
 
     def _grasp_after(self, types: Sequence, slide: SlidePlan, pose: TablePose, started: float) -> GraspResult:
         """The final grasp search at `pose` after `slide`: the arm is at the object after the
@@ -772,20 +798,38 @@ class _TrajectoryBuilder:
         self._straight("retreat", "retreat", names, goal)
 
     def _press_palms(self, hands: Sequence[HandGrasp], names: Sequence[str], object_pose: TablePose) -> None:
-        """Move each palm `palm_press` m along its normal, into the object: with two hands the
-        palms squeeze the object between them (physics: finger servos alone press ~1–5 N per
-        digit, and the arms' soft distal joints give way ~7 mm, which drops a heavy box)."""
+        """Move each palm along its normal, into the object: with two hands the palms squeeze the
+        object between them (physics: finger servos alone press ~1–5 N per digit, and the arms'
+        soft distal joints give way ~7 mm, which drops a heavy box). Each palm goes in by
+        `palm_press`, or deeper where the object's weight needs it (`_palm_press_depth`)."""
         goal = {}
         self._sync_query(object_pose)
         for h in hands:
             palm = self.query.palm_pose(h.side)
             normal = -palm.rot[:, 1]  # palm frame y = −r, r the palm normal
-            target = Pose(palm.pos + self.p.config.palm_press * normal, palm.rot)
+            depth = self._palm_press_depth(h.side, normal, len(hands))
+            target = Pose(palm.pos + depth * normal, palm.rot)
             result = arm_ik(self.robot, h.side).solve(target, seed=self._vector(self.robot.ik_joints(h.side)), max_iterations=40)
             if not result.success:
                 raise PlanningFailure(f"the {h.side} palm cannot press the object")
             goal.update(self._ik_joint_values(h.side, result.q))
         self._straight("press palms", "close", names, goal)
+
+    def _palm_press_depth(self, side: str, normal: np.ndarray, hands: int) -> float:
+        """How far (m) a palm is commanded into the object: at least `palm_press`, and deep enough
+        that the position servos press it with the normal force friction needs to carry the
+        object, N = s m g / (hands μ) (s = `press_safety`, μ the hand's friction): the servos
+        (stiffness kp_j) hold the palm's centre p with compliance c = nᵀ J K⁻¹ Jᵀ n along its
+        normal n (J the point Jacobian of the arm and wrist joints at p, K = diag(kp_j)), so the
+        depth is N c (a 3.85 kg jug between two palms: N = 28 N; 1 cm pressed ~16 N)."""
+        cfg = self.p.config
+        needed = cfg.press_safety * self.p.scene.object.mass * GRAVITY / (hands * HAND_FRICTION)
+        palm = self.query.palm_pose(side)
+        centre = palm.pos + palm.rot @ self.p.grasps.palm_face(side).mean(axis=0)
+        dofs, stiffness = self.p.servo_stiffness[side]
+        jac = self.query.point_jacobian(self.query.model.body(self.robot.palm_body(side)).id, centre, dofs)  # (3, k)
+        compliance = float(normal @ jac @ np.diag(1.0 / stiffness) @ jac.T @ normal)
+        return max(cfg.palm_press, needed * compliance)
 
     def _wrist_locked_ik(self, side: str, q: np.ndarray):
         """The arm's IK solver with the wrist joints held at their values in `q` (physics: the
@@ -859,6 +903,15 @@ def _servo_speed_limits(scene: Scene, robot, margin: float = 0.5) -> dict[str, f
         if joint.name in arm and damping > 0 and np.isfinite(force):
             out[joint.name] = margin * force / damping
     return out
+
+
+def _servo_stiffness(scene: Scene, robot, side: str) -> tuple[np.ndarray, np.ndarray]:
+    """The dofs of one arm's IK joints (arm and wrist) and their position servos' stiffness kp (N m/rad)."""
+    m = scene.model
+    kp = {int(m.actuator_trnid[a, 0]): float(m.actuator_gainprm[a, 0]) for a in range(m.nu)
+          if m.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT}
+    ids = [m.joint(n).id for n in robot.ik_joints(side)]
+    return np.array([m.jnt_dofadr[j] for j in ids]), np.array([kp[j] for j in ids])
 
 
 def _servo_settle_time(scene: Scene, robot, factor: float = 5.0) -> float:

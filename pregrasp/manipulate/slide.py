@@ -154,7 +154,7 @@ class SlidePlanner:
         """The first valid slide into `region` (module docstring); the best partial one otherwise."""
         self._set_hands(hand_q)
         hold = self._hold(sides, arm_q, start)
-        self._push_height = self._contact_height(sides)
+        self._push_height = self.contact_height(sides)
         best: SlidePlan | None = None
         for target in sample_targets(start, region, self.config, rng):
             plan = self._slide(sides, arm_q, hold, start, target)
@@ -174,10 +174,10 @@ class SlidePlanner:
         the path (the shortfall grows with the distance dragged)."""
         self._set_hands(hand_q)
         hold = self._hold(sides, arm_q, start)
-        self._push_height = self._contact_height(sides)
+        self._push_height = self.contact_height(sides)
         return self._slide(sides, arm_q, hold, start, target, np.asarray(lag, dtype=float))
 
-    def _contact_height(self, sides: Sequence[str]) -> float:
+    def contact_height(self, sides: Sequence[str]) -> float:
         """Height above the table of the highest pad touching the object (where the push acts)."""
         heights = [t.object_point[2] - self.scene.table.top_z for side in sides for t in self.query.fingertip_distances(side)
                    if t.distance <= 2e-3 and np.all(np.isfinite(t.object_point))]
