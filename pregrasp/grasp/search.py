@@ -13,7 +13,8 @@ the hand then moves so that the open thumb clears the object and the closed one 
 thumb that stays put while the fingers close (top_grasp) waits at the object's side, whatever
 the object's width. A power grasp (`palm_hold`) instead puts the object's middle under the palm
 at that palm-frame point and moves the hand along the palm normal until the palm rests on the
-object. For each candidate:
+object, when it can: from a side, the side must be at least as tall as the palm is wide
+(else the digits hold it, as without `palm_hold`). For each candidate:
 
 1. the arm IK must reach the palm pose and the approach pose `clearance` back along the palm
    normal, with the arm, palm and (at the approach) the whole hand free of collisions;
@@ -324,6 +325,11 @@ class GraspSearch:
             self._palm_faces[side] = np.array(points).reshape(-1, 3)
         return self._palm_faces[side]
 
+    def palm_width(self, side: str) -> float:
+        """The palm face's smaller extent (m, across or along the fingers, `palm_face`)."""
+        face = self.palm_face(side)
+        return float(min(np.ptp(face[:, 0]), np.ptp(face[:, 2])))
+
     def closing_axis(self, side: str, template: GraspTemplate) -> np.ndarray:
         """Unit vector from the thumb tip to the fingers' mean tip in the palm frame (zero without
         a thumb): the line along which the template squeezes."""
@@ -375,6 +381,9 @@ class GraspSearch:
         parts = _part_planes(obj.convex_parts, rot, centre)
         (open_thumb, open_radii), (closed_thumb, closed_radii) = self.thumb_spheres(side, template)
         palm_face = self.palm_face(side)
+        palm_hold = template.palm_hold
+        if palm_hold is not None and approach not in ("top", "bottom") and ext[2] < self.palm_width(side):
+            palm_hold = None  # a side lower than the palm is wide: the palm cannot rest on it, the digits hold the object
         # the centre of mass about the centre, world axes: the lateral grid is centred on it, as
         # gravity's torque about a grasp is m g times its distance from it (a bat's lies 18 cm
         # from its middle, toward the barrel)
@@ -417,7 +426,7 @@ class GraspSearch:
                         # thumb and fingers close across the extent the grasp spans (a pinch of a
                         # disc's edge: one below, the other above, not both on its rim); in a power
                         # grasp the fingers curl across it from the palm
-                        along = float(np.dot(w if template.palm_hold is not None else palm_rot @ closing, squeeze))
+                        along = float(np.dot(w if palm_hold is not None else palm_rot @ closing, squeeze))
                         natural += cfg.opposition_weight * abs(along)
                     # at an edge, the digits below the plate (the thumb when the fingers close
                     # down onto it, else the fingers) reach under the overhang
@@ -433,16 +442,16 @@ class GraspSearch:
                     # a power grasp holds the object's middle under the palm; other grasps close
                     # at fractions of its depth, `inward` of the object's own chord along n at each
                     # lateral point (a tapered handle is thinner than the barrel that sets the support)
-                    inwards = (0.5,) if template.palm_hold is not None else cfg.inward
+                    inwards = (0.5,) if palm_hold is not None else cfg.inward
                     keys = [(inward, o1, o2) for inward in inwards for (o1, o2) in chords]
                     if not keys:
                         continue
                     targets = np.array([centre + (c1 + o1 * span1) * e1 + (c2 + o2 * span2) * e2 + (near - inward * (near - far)) * n
                                         for inward in inwards for (o1, o2), (near, far) in chords.items()])
-                    if template.palm_hold is not None:
+                    if palm_hold is not None:
                         # the object's middle under the palm at palm_hold, and the palm moved along
                         # its normal until it rests on the object (not over it: no candidate)
-                        hold_x, hold_z = template.palm_hold
+                        hold_x, hold_z = palm_hold
                         palms = targets - palm_rot @ np.array([hold_x, 0.0, hold_z])
                         direction = -palm_rot[:, 1]
                         shifts = _exit_shifts(parts, palms[:, None, :] + (palm_face @ palm_rot.T)[None], np.zeros(len(palm_face)), direction)
