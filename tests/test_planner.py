@@ -89,16 +89,17 @@ def test_box_already_in_its_region_is_not_slid():
     assert "slide" not in [p.kind for p in plan.phases]
 
 
-def test_narrow_box_that_would_tip_when_slid_is_grasped_where_it_lies():
-    """A 20 x 4 x 6 cm stapler left of the body, across the slide toward the right shoulder: every
-    preshape pushes at its top, and μ h = 0.4 x 6 cm exceeds 0.8 x its 2 cm half width, so no slide
-    is made (it would tip); the last fallback grasps it where it lies."""
+def test_narrow_box_is_slid_by_an_adaptation_low_enough_not_to_tip_it():
+    """A 20 x 4 x 6 cm stapler left of the body, across the slide toward the right shoulder: the
+    best-rated adaptations push at its top, and μ h = 0.4 x 6 cm exceeds 0.8 x its 2 cm half width
+    (it would tip); a worse-rated adaptation of the same preshape touches it lower and slides it
+    into the region, where it is grasped (both checked in physics by the planner)."""
     planner = Planner(scene_for(load_library_object("stapler")), load_database())
     pose = TablePose(0.405, 0.036, 0.26)
     plan = planner.plan(pose, "pregrasp", seed=0)
     assert plan.success, plan.failure
-    assert not plan.slid and plan.final_pose == pose and plan.stats.get("grasped_in_place")
-    assert plan.manipulation is None and plan.category == "light_box"
+    assert plan.slid and plan.manipulation == "slide_to_right_shoulder" and plan.category == "light_box"
+    assert not plan.stats.get("grasped_in_place")
 
 
 def test_plan_json_round_trip(cd_plan, tmp_path):
