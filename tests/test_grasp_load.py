@@ -13,11 +13,11 @@ from pregrasp.world.objects import load_library_object
 from pregrasp.world.scene import scene_for
 
 
-def _two_palm_squeeze(query: SceneQuery) -> list[GraspContact]:
-    """Each palm (robot at home), at a point 7 cm from its frame toward the fingers, pressing
+def _two_palm_squeeze(query: SceneQuery, reach: float = 0.07) -> list[GraspContact]:
+    """Each palm (robot at home), at a point `reach` from its frame toward the fingers, pressing
     toward the other, with the object's centre of mass midway: the weight is carried by friction
     only, and each squeeze loads its wrist."""
-    right, left = (query.palm_pose(s).pos + 0.07 * query.palm_pose(s).rot[:, 2] for s in ("right", "left"))
+    right, left = (query.palm_pose(s).pos + reach * query.palm_pose(s).rot[:, 2] for s in ("right", "left"))
     middle = 0.5 * (right + left)
     # the object's centre of mass midway between the palms (free joint qpos: position first)
     qpos = query.data.qpos[query.scene.object_qpos].copy()
@@ -48,3 +48,12 @@ def test_without_servo_limits_the_heavy_squeeze_would_carry(monkeypatch):
     real = contacts_module.arm_servo_limits
     monkeypatch.setattr(contacts_module, "arm_servo_limits", lambda scene, side: (real(scene, side)[0], np.full(len(real(scene, side)[0]), np.inf)))
     assert carries_weight(query, _two_palm_squeeze(query), friction=0.3)
+
+
+def test_palms_pressing_near_the_wrist_carry_the_jug():
+    """The jug between the palms' centres (4 cm from the wrist's flexion axis, where the
+    two-handed cylinder grasp rests them) with the hand's friction 1: each palm needs 18.9 N and
+    its wrist lets it press ~54 N, so the servo limits allow it."""
+    query = SceneQuery(scene_for(load_library_object("water_jug")))
+    query.set_configuration(query.scene.home_configuration())
+    assert carries_weight(query, _two_palm_squeeze(query, reach=0.04), friction=1.0)

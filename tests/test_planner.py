@@ -206,3 +206,22 @@ def test_user_mesh_plan_renders_from_its_file(tmp_path, capsys):
     assert main(["render", str(plan_path), "--out", str(out), "--fps", "1"]) == 0
     assert out.stat().st_size > 10_000
     capsys.readouterr()
+
+
+@pytest.mark.parametrize("name", ["water_jug", "cookie_tin"])
+def test_palms_press_as_deep_as_the_weight_needs(name):
+    """Two palms press each with N = 1.5 m g / (2 μ) through the servos' compliance c along the
+    palm normal: depth N c, at least `palm_press` (a 3.85 kg jug: 28 N, deeper than 1 cm; a
+    0.45 kg tin: 3.3 N, the minimum)."""
+    planner = Planner(scene_for(load_library_object(name)), load_database())
+    import pregrasp.planner as planner_module
+
+    builder = planner_module._TrajectoryBuilder(planner, 0)
+    planner.query.set_configuration(planner.home)
+    palm = planner.query.palm_pose("right")
+    depth = builder._palm_press_depth("right", -palm.rot[:, 1], 2)
+    needed = 1.5 * planner.scene.object.mass * 9.81 / 2
+    if name == "water_jug":
+        assert depth > planner.config.palm_press and 0.25e-3 < depth / needed < 2e-3  # compliance, m/N
+    else:
+        assert depth == planner.config.palm_press
