@@ -208,6 +208,16 @@ def _exit_shift(parts: _Polytopes, points: np.ndarray, radii: np.ndarray, u: np.
     return float(_exit_shifts(parts, np.asarray(points)[None], radii, u)[0])
 
 
+def _inside_shifts(parts: _Polytopes, points: np.ndarray, radii: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """For each placement of spheres (`points` (placements, spheres, 3)), the least shift δ ≥ 0
+    back along −u that takes the spheres now inside a collision part out of it (0 when none is
+    inside; spheres beyond or before the object along u are not moved)."""
+    count, spheres = points.shape[:2]
+    lo, hi = _line_intervals(parts, points.reshape(-1, 3), -u, np.tile(np.asarray(radii, dtype=float), count))
+    inside = (lo <= 0.0) & (hi >= 0.0)
+    return np.where(inside, hi, 0.0).reshape(count, -1).max(axis=1)
+
+
 def _exit_shifts(parts: _Polytopes, points: np.ndarray, radii: np.ndarray, u: np.ndarray) -> np.ndarray:
     """`_exit_shift` for each of several placements of the same spheres: `points` (placements,
     spheres, 3) → (placements,)."""
@@ -456,6 +466,10 @@ class GraspSearch:
                         direction = -palm_rot[:, 1]
                         shifts = _exit_shifts(parts, palms[:, None, :] + (palm_face @ palm_rot.T)[None], np.zeros(len(palm_face)), direction)
                         keep = np.isfinite(shifts)
+                        # where the open thumb (in front of the palm) would then lie inside the
+                        # object (on a flat face), the hand stays back until the thumb rests on it
+                        rested = palms - np.where(keep, shifts, 0.0)[:, None] * direction
+                        shifts = shifts + _inside_shifts(parts, rested[:, None, :] + (open_thumb @ palm_rot.T)[None], open_radii, direction)
                     else:
                         palms = targets - palm_rot @ grasp_centre
                         # along the closing axis, the open thumb must clear the object and the closed
