@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from pregrasp.grasp.search import _chords, _exit_shift, _part_planes, template_from_grasp_type
+from pregrasp.grasp.search import _chords, _exit_shift, _inside_shifts, _part_planes, template_from_grasp_type
 from pregrasp.knowledge.loader import load_database
 from pregrasp.planner import Planner
 from pregrasp.world.objects import load_library_object
@@ -25,6 +25,16 @@ def test_exit_shift_moves_a_sphere_just_out_of_a_box():
     assert _exit_shift(parts, centre + [[0.0, -0.025, 0.0]], np.array([0.01]), u) == pytest.approx(0.005)
     assert _exit_shift(parts, centre + [[0.0, -0.05, 0.0]], np.array([0.01]), u) == pytest.approx(-0.02)
     assert _exit_shift(parts, centre + [[0.0, -0.05, 0.1]], np.array([0.01]), u) == -math.inf  # its line misses the box
+
+
+def test_inside_shift_moves_only_spheres_inside_the_box():
+    """A thumb sphere 5 mm inside the box's -y face is moved 5 mm back; one clear in front of it,
+    or beyond it, is not moved (the palm that rests on the object stays where it rests)."""
+    centre = np.array([1.0, 0.0, 0.5])
+    parts = _part_planes([trimesh.creation.box((0.2, 0.04, 0.06))], np.eye(3), centre)
+    u = np.array([0.0, 1.0, 0.0])
+    spheres = centre + np.array([[[0.0, -0.025, 0.0]], [[0.0, -0.05, 0.0]], [[0.0, 0.05, 0.0]]])
+    assert _inside_shifts(parts, spheres, np.array([0.01]), u) == pytest.approx([0.005, 0.0, 0.0])
 
 
 def test_chords_follow_the_bat_handle_not_its_hull():

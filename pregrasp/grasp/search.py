@@ -466,10 +466,13 @@ class GraspSearch:
                         direction = -palm_rot[:, 1]
                         shifts = _exit_shifts(parts, palms[:, None, :] + (palm_face @ palm_rot.T)[None], np.zeros(len(palm_face)), direction)
                         keep = np.isfinite(shifts)
-                        # where the open thumb (in front of the palm) would then lie inside the
-                        # object (on a flat face), the hand stays back until the thumb rests on it
-                        rested = palms - np.where(keep, shifts, 0.0)[:, None] * direction
-                        shifts = shifts + _inside_shifts(parts, rested[:, None, :] + (open_thumb @ palm_rot.T)[None], open_radii, direction)
+                        if side_face:
+                            # on a standing object's side (as tall as the palm is wide) the open
+                            # thumb, in front of the palm, would lie inside the object: the hand
+                            # stays back until the thumb rests on it (from above, a lying object
+                            # narrower than the palm leaves the thumb room beside it)
+                            rested = palms - np.where(keep, shifts, 0.0)[:, None] * direction
+                            shifts = shifts + _inside_shifts(parts, rested[:, None, :] + (open_thumb @ palm_rot.T)[None], open_radii, direction)
                     else:
                         palms = targets - palm_rot @ grasp_centre
                         # along the closing axis, the open thumb must clear the object and the closed
