@@ -40,7 +40,7 @@ import mujoco
 import numpy as np
 
 from pregrasp.adapt.database import adaptation_config, category_inputs, object_depth, region_bounds, scene_anchors
-from pregrasp.adapt.preshapes import AdaptedPreshape, PreshapeAdapter, adapt_preshapes
+from pregrasp.adapt.preshapes import HAND_FRICTION, AdaptedPreshape, PreshapeAdapter, adapt_preshapes
 from pregrasp.adapt.rating import ManipulationWeights, manipulation_score
 from pregrasp.classify.classifier import classify
 from pregrasp.grasp.contacts import GRAVITY
@@ -233,6 +233,11 @@ class Planner:
             for adapted in adaptation.adapted:
                 if adapted.name in tried_preshapes:
                     continue  # the best adaptation of each preshape; worse ones of the same preshape add little
+                if self._tips_everywhere(adapted, current, category):
+                    # contacts too high to push the object without tipping it: a worse-rated
+                    # adaptation of the same preshape may touch it lower (retargeted to its bottom)
+                    failures.append(f"{adapted.name}: its contacts are too high to slide the object without tipping it")
+                    continue
                 tried_preshapes.add(adapted.name)
                 if len(tried_preshapes) > self.config.adaptation_preshapes or self._budget_left(started) <= 0:
                     break
@@ -358,6 +363,23 @@ class Planner:
         if target is not None:
             return self.slider.plan_to(sides, arm_q, hand_q, pose, target, lag)
         return self.slider.plan(sides, arm_q, hand_q, pose, bounds, rng)
+
+    def _tips_everywhere(self, adapted: AdaptedPreshape, pose: TablePose, category: ObjectCategory) -> bool:
+        """Whether a push at the adaptation's contact height h would tip the object
+        (`SlidePlanner.tips_over`: μ h (d·n_e) > r_e) toward the nearest point and the corners of
+        the final region of each of its manipulations, so that its slides would all be refused."""
+        self.query.set_configuration(self.home, pose)
+        for h in adapted.hands:
+            self.query.set_arm(h.side, np.asarray(h.arm_q))
+            self.query.set_joints(dict(h.hand_q))
+        height = self.slider.contact_height([h.side for h in adapted.hands])
+        for manipulation in self.db.final_manipulations(category, category.preshape(adapted.name)):
+            b = region_bounds(self.db, manipulation.final_region, self.scene, pose)
+            near = (min(max(pose.x, b.x_min), b.x_max), min(max(pose.y, b.y_min), b.y_max))
+            for x, y in (near, (b.x_min, b.y_min), (b.x_min, b.y_max), (b.x_max, b.y_min), (b.x_max, b.y_max)):
+                if not self.slider.tips_over(pose, TablePose(x, y, pose.yaw), height):
+                    return False
+        return True
 
     def _grasp_after(self, types: Sequence, slide: SlidePlan, pose: TablePose, started: float) -> GraspResult:
         """The final grasp search at `pose` after `slide`: the arm is at the object after the

@@ -113,16 +113,17 @@ def test_box_already_in_its_region_is_not_slid():
     assert "slide" not in [p.kind for p in plan.phases]
 
 
-def test_narrow_box_that_would_tip_when_slid_is_grasped_where_it_lies():
-    """A 20 x 4 x 6 cm stapler left of the body, across the slide toward the right shoulder: every
-    preshape pushes at its top, and μ h = 0.4 x 6 cm exceeds 0.8 x its 2 cm half width, so no slide
-    is made (it would tip); the last fallback grasps it where it lies."""
+def test_narrow_box_is_slid_by_an_adaptation_low_enough_not_to_tip_it():
+    """A 20 x 4 x 6 cm stapler left of the body, across the slide toward the right shoulder: the
+    best-rated adaptations push at its top, and μ h = 0.4 x 6 cm exceeds 0.8 x its 2 cm half width
+    (it would tip); a worse-rated adaptation of the same preshape touches it lower and slides it
+    into the region, where it is grasped (both checked in physics by the planner)."""
     planner = Planner(scene_for(load_library_object("stapler")), load_database())
     pose = TablePose(0.405, 0.036, 0.26)
     plan = planner.plan(pose, "pregrasp", seed=0)
     assert plan.success, plan.failure
-    assert not plan.slid and plan.final_pose == pose and plan.stats.get("grasped_in_place")
-    assert plan.manipulation is None and plan.category == "light_box"
+    assert plan.slid and plan.manipulation == "slide_to_right_shoulder" and plan.category == "light_box"
+    assert not plan.stats.get("grasped_in_place")
 
 
 def test_misclassified_stapler_is_grasped_with_a_grasp_type_outside_its_category():
@@ -244,3 +245,23 @@ def test_user_mesh_plan_renders_from_its_file(tmp_path, capsys):
     assert main(["render", str(plan_path), "--out", str(out), "--fps", "1"]) == 0
     assert out.stat().st_size > 10_000
     capsys.readouterr()
+
+
+@pytest.mark.parametrize("name", ["water_jug", "cookie_tin"])
+def test_palms_press_as_deep_as_the_weight_needs(name):
+    """Two palms press each with N = s m g / (2 μ) (s = `press_force_safety`) through the servos'
+    compliance c along the palm normal at the palm's contact point: depth N c, at least
+    `palm_press` (a 3.85 kg jug: 38 N, deeper than 1 cm; a 0.45 kg tin: 4.4 N, the minimum)."""
+    planner = Planner(scene_for(load_library_object(name)), load_database())
+    import pregrasp.planner as planner_module
+
+    builder = planner_module._TrajectoryBuilder(planner, 0)
+    planner.query.set_configuration(planner.home)
+    palm = planner.query.palm_pose("right")
+    point = palm.pos + palm.rot @ planner.grasps.palm_contact("right")
+    depth = builder.palm_depth("right", point, -palm.rot[:, 1], 2)
+    needed = planner.config.press_force_safety * planner.scene.object.mass * 9.81 / 2
+    if name == "water_jug":
+        assert depth > planner.config.palm_press and 0.25e-3 < depth / needed < 2e-3  # compliance, m/N
+    else:
+        assert depth == planner.config.palm_press

@@ -13,7 +13,8 @@ the hand then moves so that the open thumb clears the object and the closed one 
 thumb that stays put while the fingers close (top_grasp) waits at the object's side, whatever
 the object's width. A power grasp (`palm_hold`) instead puts the object's middle under the palm
 at that palm-frame point and moves the hand along the palm normal until the palm rests on the
-object. For each candidate:
+object, when it can: from a side, the side must be at least as tall as the palm is wide
+(else the digits hold it, as without `palm_hold`). For each candidate:
 
 1. the arm IK must reach the palm pose and the approach pose `clearance` back along the palm
    normal, with the arm, palm and (at the approach) the whole hand free of collisions;
@@ -230,6 +231,16 @@ def _exit_shift(parts: _Polytopes, points: np.ndarray, radii: np.ndarray, u: np.
     return float(_exit_shifts(parts, np.asarray(points)[None], radii, u)[0])
 
 
+def _inside_shifts(parts: _Polytopes, points: np.ndarray, radii: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """For each placement of spheres (`points` (placements, spheres, 3)), the least shift δ ≥ 0
+    back along −u that takes the spheres now inside a collision part out of it (0 when none is
+    inside; spheres beyond or before the object along u are not moved)."""
+    count, spheres = points.shape[:2]
+    lo, hi = _line_intervals(parts, points.reshape(-1, 3), -u, np.tile(np.asarray(radii, dtype=float), count))
+    inside = (lo <= 0.0) & (hi >= 0.0)
+    return np.where(inside, hi, 0.0).reshape(count, -1).max(axis=1)
+
+
 def _exit_shifts(parts: _Polytopes, points: np.ndarray, radii: np.ndarray, u: np.ndarray) -> np.ndarray:
     """`_exit_shift` for each of several placements of the same spheres: `points` (placements,
     spheres, 3) → (placements,)."""
@@ -377,6 +388,11 @@ class GraspSearch:
             self._palm_faces[side] = np.array(points).reshape(-1, 3)
         return self._palm_faces[side]
 
+    def palm_width(self, side: str) -> float:
+        """The palm face's smaller extent (m, across or along the fingers, `palm_face`)."""
+        face = self.palm_face(side)
+        return float(min(np.ptp(face[:, 0]), np.ptp(face[:, 2])))
+
     def closing_axis(self, side: str, template: GraspTemplate) -> np.ndarray:
         """Unit vector from the thumb tip to the fingers' mean tip in the palm frame (zero without
         a thumb): the line along which the template squeezes."""
@@ -437,6 +453,9 @@ class GraspSearch:
         # other grasps put their grasp centre inside it
         squeezing = palm_squeeze(template)
         top = self.scene.table.top_z + ext[2]
+        palm_hold = template.palm_hold
+        if palm_hold is not None and approach not in ("top", "bottom") and ext[2] < self.palm_width(side):
+            palm_hold = None  # a side lower than the palm is wide: the palm cannot rest on it, the digits hold the object
         # the centre of mass about the centre, world axes: the lateral grid is centred on it, as
         # gravity's torque about a grasp is m g times its distance from it (a bat's lies 18 cm
         # from its middle, toward the barrel)
@@ -479,7 +498,7 @@ class GraspSearch:
                         # thumb and fingers close across the extent the grasp spans (a pinch of a
                         # disc's edge: one below, the other above, not both on its rim); in a power
                         # grasp the fingers curl across it from the palm
-                        along = float(np.dot(w if template.palm_hold is not None else palm_rot @ closing, squeeze))
+                        along = float(np.dot(w if palm_hold is not None else palm_rot @ closing, squeeze))
                         natural += cfg.opposition_weight * abs(along)
                         # a pinch's open thumb and fingertips must pass around what they close on (a
                         # power grasp's digits swing round from the palm resting on the object)
@@ -504,20 +523,27 @@ class GraspSearch:
                     # a power grasp holds the object's middle under the palm; other grasps close
                     # at fractions of its depth, `inward` of the object's own chord along n at each
                     # lateral point (a tapered handle is thinner than the barrel that sets the support)
-                    inwards = (0.5,) if template.palm_hold is not None else cfg.inward
+                    inwards = (0.5,) if palm_hold is not None else cfg.inward
                     keys = [(inward, o1, o2) for inward in inwards for (o1, o2) in chords]
                     if not keys:
                         continue
                     targets = np.array([centre + (c1 + o1 * span1) * e1 + (c2 + o2 * span2) * e2 + (near - inward * (near - far)) * n
                                         for inward in inwards for (o1, o2), (near, far) in chords.items()])
-                    if template.palm_hold is not None:
+                    if palm_hold is not None:
                         # the object's middle under the palm at palm_hold, and the palm moved along
                         # its normal until it rests on the object (not over it: no candidate)
-                        hold_x, hold_z = template.palm_hold
+                        hold_x, hold_z = palm_hold
                         palms = targets - palm_rot @ np.array([hold_x, 0.0, hold_z])
                         direction = -palm_rot[:, 1]
                         shifts = _exit_shifts(parts, palms[:, None, :] + (palm_face @ palm_rot.T)[None], np.zeros(len(palm_face)), direction)
                         keep = np.isfinite(shifts)
+                        if side_face:
+                            # on a standing object's side (as tall as the palm is wide) the open
+                            # thumb, in front of the palm, would lie inside the object: the hand
+                            # stays back until the thumb rests on it (from above, a lying object
+                            # narrower than the palm leaves the thumb room beside it)
+                            rested = palms - np.where(keep, shifts, 0.0)[:, None] * direction
+                            shifts = shifts + _inside_shifts(parts, rested[:, None, :] + (open_thumb @ palm_rot.T)[None], open_radii, direction)
                     else:
                         palms = targets - palm_rot @ grasp_centre
                         # along the closing axis, the open thumb must clear the object and the closed
