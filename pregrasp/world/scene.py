@@ -26,6 +26,7 @@ if TYPE_CHECKING:
     from pregrasp.world.objects import ObjectModel
 
 OBJECT_BODY = "object"
+SUPPORT_GEOM = "object_support"  # the object's convex hull, for its table contact only
 TABLE_GEOM = "table_top"
 
 
@@ -131,9 +132,20 @@ def _add_object(spec: mujoco.MjSpec, obj: ObjectModel, table: Table) -> None:
         body.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_MESH, meshname=name, mass=0.0,
                       friction=[obj.friction, 0.005, 0.0001], rgba=[0.85, 0.45, 0.2, 1.0],
                       contype=ENV_BITS[0], conaffinity=ENV_BITS[1], condim=4)
-        # The table–object contact: an explicit pair with the object's sliding friction.
-        spec.add_pair(geomname1=TABLE_GEOM, geomname2=name, condim=4,
-                      friction=[obj.friction, obj.friction, 0.005, 0.0001, 0.0001])
+    # The table–object contact: an explicit pair with the object's sliding friction. A rigid
+    # body resting on (or sliding over) a plane touches it only at vertices of its convex hull,
+    # so with several convex parts the pair is made with the hull alone (a support geom that
+    # collides with nothing else): the CD's 16 parts gave 64 table contacts at rest, the hull 4.
+    support = obj.convex_parts[0] if len(obj.convex_parts) == 1 else None
+    if support is None:
+        hull = obj.mesh.convex_hull
+        spec.add_mesh(name=SUPPORT_GEOM, uservert=np.asarray(hull.vertices, dtype=float).ravel(),
+                      userface=np.asarray(hull.faces, dtype=np.int32).ravel())
+        body.add_geom(name=SUPPORT_GEOM, type=mujoco.mjtGeom.mjGEOM_MESH, meshname=SUPPORT_GEOM, mass=0.0,
+                      friction=[obj.friction, 0.005, 0.0001], rgba=[0.0, 0.0, 0.0, 0.0], group=4,
+                      contype=0, conaffinity=0, condim=4)
+    spec.add_pair(geomname1=TABLE_GEOM, geomname2=SUPPORT_GEOM if support is None else "object_part0", condim=4,
+                  friction=[obj.friction, obj.friction, 0.005, 0.0001, 0.0001])
     spec.add_exclude(bodyname1="table", bodyname2=OBJECT_BODY)
 
 
@@ -206,7 +218,8 @@ class Scene:
             adr = m.jnt_qposadr[m.joint("object_free").id]
             self.object_qpos = slice(adr, adr + 7)
             body = m.body(OBJECT_BODY).id
-            self.object_geoms = frozenset(int(g) for g in np.nonzero(m.geom_bodyid == body)[0])
+            # the object's shape: its convex parts (not the support geom of its table contact)
+            self.object_geoms = frozenset(int(g) for g in np.nonzero(m.geom_bodyid == body)[0] if m.geom(int(g)).name != SUPPORT_GEOM)
         else:
             self.object_qpos = None
             self.object_geoms = frozenset()
