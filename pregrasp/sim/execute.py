@@ -398,19 +398,32 @@ class _Runner:
 
     def run(self, name: str, kind: str, side: str, steps: int,
             targets: np.ndarray | None = None, columns: np.ndarray | None = None) -> PhaseRecord:
-        """Step `steps` times; before step k set the command of `columns` to `targets[k]`."""
+        """Step `steps` times; before step k set the command of `columns` to `targets[k]`.
+        Without targets the command is constant and MuJoCo steps a whole recording period at a
+        time (`mj_step` with nstep): no Python runs between those steps."""
         wall = time.perf_counter()
         t_start = float(self.data.time)
         rows = [self.sample(side)]
-        for k in range(steps):
-            if targets is not None:
-                self.command[columns] = targets[k]
-                self.apply_command()
-            mujoco.mj_step(self.model, self.data)
-            if (k + 1) % self.record_every == 0 or k == steps - 1:
-                rows.append(self.sample(side))
-                if self.observer is not None:
-                    self.observer(name, self.data)
+        m, d = self.model, self.data
+        ctrl = None
+        if targets is not None and steps:
+            command = np.repeat(self.command[None, :], steps, axis=0)
+            command[:, columns] = targets[:steps]
+            ctrl = command[:, self.actuator_columns]  # the servos' command at every step
+            self.command[columns] = targets[steps - 1]
+        k = 0
+        while k < steps:
+            n = min(self.record_every - k % self.record_every, steps - k)  # steps to the next sample
+            if ctrl is None:
+                mujoco.mj_step(m, d, n)
+            else:
+                for row in ctrl[k:k + n]:
+                    d.ctrl[:] = row
+                    mujoco.mj_step(m, d)
+            k += n
+            rows.append(self.sample(side))
+            if self.observer is not None:
+                self.observer(name, d)
         times, objs, palms, pads, touching, forces = zip(*rows)
         return PhaseRecord(
             name=name, kind=kind, side=side, t_start=t_start, t_end=float(self.data.time),
@@ -470,10 +483,14 @@ def _push(runner: _Runner, snapshot: mujoco.MjData, label: str, direction: np.nd
     push_steps = round(spec.push_s / m.opt.timestep)
     relax_steps = round(spec.relax_s / m.opt.timestep)
     max_disp = max_rot = 0.0
-    for k in range(push_steps + relax_steps):
+    every = runner.record_every
+    k = 0
+    while k < push_steps + relax_steps:  # a recording period at a time, or up to the push's end
+        n = min(every - k % every, push_steps - k) if k < push_steps else min(every - k % every, push_steps + relax_steps - k)
         d.xfrc_applied[body, :3] = force * direction if k < push_steps else 0.0
-        mujoco.mj_step(m, d)
-        if (k + 1) % runner.record_every == 0:
+        mujoco.mj_step(m, d, n)
+        k += n
+        if k % every == 0:
             max_disp = max(max_disp, float(np.linalg.norm(d.xipos[body] - p0)))
             max_rot = max(max_rot, _rotation_angle(q0, d.xquat[body]))
     d.xfrc_applied[body, :3] = 0.0
