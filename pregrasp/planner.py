@@ -50,8 +50,8 @@ from pregrasp.motion.plan import plan_motion
 from pregrasp.motion.timing import acceleration_limits, time_parametrize, velocity_limits
 from pregrasp.motion.trajectory import JointTrajectory
 from pregrasp.plan import Plan, PlanPhase
-from pregrasp.sim.execute import ExecutionRecord, Phase, execute
-from pregrasp.sim.judge import Rectangle, judge
+from pregrasp.sim.execute import ExecutionRecord, Phase, PhaseRecord, execute
+from pregrasp.sim.judge import LIFT_MIN_M, Rectangle, judge
 from pregrasp.world.kinematics import Pose, SceneQuery, arm_ik, finger_chains
 from pregrasp.world.scene import Scene, TablePose, table_pose_of
 
@@ -529,7 +529,16 @@ class Planner:
     def _physics_lift(self, builder: _TrajectoryBuilder, initial: np.ndarray, hands: Sequence[HandGrasp], object_pose: TablePose) -> str | None:
         cfg = self.config
         phases = [Phase(p.name, p.kind, p.trajectory, hands[0].side) for p in builder.phases]
-        record = execute(self.scene, phases, initial, object_pose, settle_s=0.02, hold_s=cfg.physics_hold_s, disturbance=None)
+        ended = []
+
+        def unlifted(phase: PhaseRecord, rest: np.ndarray) -> bool:
+            """After the last phase: the object is lower than the judge's `lifted` needs, so the
+            check has failed whatever the hold would do; no hold is simulated."""
+            ended.append(phase.name)
+            return len(ended) == len(phases) and float(phase.object_final[2] - rest[2]) < LIFT_MIN_M
+
+        record = execute(self.scene, phases, initial, object_pose, settle_s=0.02, hold_s=cfg.physics_hold_s, disturbance=None,
+                         stop=unlifted)
         verdict = judge(record)  # the judge's own lifted and held tests, and at least `physics_rise` of the lift
         rise = float(record.hold.object_final[2] - record.rest_pose[2])
         if not verdict.lifted or rise < cfg.physics_rise * cfg.lift_height:

@@ -14,7 +14,8 @@ joints. Execution (`execute`):
 4. optionally the disturbance test: from the state at the end of the hold, push the object
    with `factor` × its weight along ±x, ±y, ±z, one at a time, for `push_s`, then `relax_s`
    with no push. The state is **restored** before each push, so the six trials are
-   independent of each other and of their order.
+   independent of each other and of their order. A push stops early once the object has
+   moved or turned past the judge's limits (`Disturbance.stop_move_m`, `stop_turn_rad`).
 
 The object is a free body; nothing holds it but contacts. Every phase is recorded every
 `record_dt` (10 ms) and at its end: the object's pose, the acting hand's palm pose, its
@@ -61,6 +62,11 @@ Replanner = Callable[["PhaseRecord", mujoco.MjData, np.ndarray], "Sequence[Phase
 the object's actual pose; a test may nudge the object and call `mj_forward`) and the robot's
 current command (all scene joints, a copy); returns phases that replace the rest of the plan,
 or None to go on with it."""
+
+Stop = Callable[["PhaseRecord", np.ndarray], bool]
+"""Called after each phase with its record and the object's resting pose (7,); True ends the
+execution there: no more phases, no hold, no pushes (e.g. a lift that left the object on the
+table has failed, whatever a hold would do)."""
 
 Observer = Callable[[str, mujoco.MjData], None]
 """Called with the phase name and the live `MjData` at every recorded sample (e.g. to film it);
@@ -279,6 +285,7 @@ class DisturbanceTrial:
     final_displacement_m: float
     final_rotation_rad: float
     final_hand_contacts: int
+    stopped: bool = False  # ended early: the object had moved or turned past `Disturbance.stop_*`
 
 
 @dataclass(frozen=True, eq=False)
@@ -298,6 +305,7 @@ class ExecutionRecord:
     sim_s: float
     wall_s: float
     wall_s_disturbance: float
+    stopped_after: str | None = None  # the phase after which `stop` ended the execution (no hold)
 
     @property
     def final_pose(self) -> np.ndarray:
@@ -320,6 +328,11 @@ class Disturbance:
     push_s: float = 0.5
     relax_s: float = 0.2
     min_clearance_m: float = 0.02  # pushes are made only if the object is this far above its rest height
+    stop_move_m: float = 0.05
+    stop_turn_rad: float = math.radians(15.0)
+    """A push stops once the object has moved `stop_move_m` or turned `stop_turn_rad` from where
+    it began (the judge's limits, `pregrasp.sim.judge`): the grasp has lost it, and what follows
+    (it is usually thrown metres away) cannot undo that. The trial is marked `stopped`."""
 
 
 DIRECTIONS: tuple[tuple[str, tuple[float, float, float]], ...] = (
@@ -385,11 +398,12 @@ class _Runner:
         return False
 
     def sample(self, side: str) -> tuple[float, np.ndarray, np.ndarray, int, int, float]:
-        """The recorded quantities at the current state. `mj_step` leaves positions integrated
-        but poses and contacts from before the step; `mj_forward` brings them to the same instant
-        (it does not change the state, so the simulation is the same with or without it)."""
+        """The recorded quantities at the current state: the object's pose (its qpos) and the palm's
+        (`mj_kinematics` of the current qpos) at the current instant; the contacts and their
+        forces are those `mj_step` solved at the start of its last step, 1 ms earlier (a full
+        `mj_forward` here cost a tenth of the stepping; none of it changes the state)."""
         d = self.data
-        mujoco.mj_forward(self.model, d)
+        mujoco.mj_kinematics(self.model, d)
         palm = self.palm_body[side]
         obj = d.qpos[self.object_qpos].copy()
         palm_pose = np.concatenate([d.xpos[palm], d.xquat[palm]])
@@ -484,8 +498,9 @@ def _push(runner: _Runner, snapshot: mujoco.MjData, label: str, direction: np.nd
     relax_steps = round(spec.relax_s / m.opt.timestep)
     max_disp = max_rot = 0.0
     every = runner.record_every
+    stopped = False
     k = 0
-    while k < push_steps + relax_steps:  # a recording period at a time, or up to the push's end
+    while k < push_steps + relax_steps and not stopped:  # a recording period at a time, or up to the push's end
         n = min(every - k % every, push_steps - k) if k < push_steps else min(every - k % every, push_steps + relax_steps - k)
         d.xfrc_applied[body, :3] = force * direction if k < push_steps else 0.0
         mujoco.mj_step(m, d, n)
@@ -493,6 +508,7 @@ def _push(runner: _Runner, snapshot: mujoco.MjData, label: str, direction: np.nd
         if k % every == 0:
             max_disp = max(max_disp, float(np.linalg.norm(d.xipos[body] - p0)))
             max_rot = max(max_rot, _rotation_angle(q0, d.xquat[body]))
+            stopped = max_disp >= spec.stop_move_m or max_rot >= spec.stop_turn_rad
     d.xfrc_applied[body, :3] = 0.0
     mujoco.mj_forward(m, d)  # poses and contacts of the final state (during the push: 1 step old)
     final_disp = float(np.linalg.norm(d.xipos[body] - p0))
@@ -501,7 +517,7 @@ def _push(runner: _Runner, snapshot: mujoco.MjData, label: str, direction: np.nd
     return DisturbanceTrial(
         direction=label, force_n=force, push_s=spec.push_s, relax_s=spec.relax_s,
         max_displacement_m=max(max_disp, final_disp), max_rotation_rad=max(max_rot, final_rot),
-        final_displacement_m=final_disp, final_rotation_rad=final_rot, final_hand_contacts=touching,
+        final_displacement_m=final_disp, final_rotation_rad=final_rot, final_hand_contacts=touching, stopped=stopped,
     )
 
 
@@ -517,12 +533,13 @@ def execute(
     settings: PhysicsSettings = DEFAULT_SETTINGS,
     observer: Observer | None = None,
     replan: Replanner | None = None,
+    stop: Stop | None = None,
 ) -> ExecutionRecord:
     """Execute `phases` open-loop from `initial_q` (all scene joints, `scene.joint_names` order)
     with the object at `object_pose`; see the module docstring. `disturbance=None` skips the
     push test; `observer` sees every recorded sample (not the pushes); `replan` may replace the
     rest of the plan after any phase (closed loop; its phases are validated the same way from
-    the current command). Raises `PlanError` for a plan that cannot run, before stepping anything."""
+    the current command); `stop` may end the execution after any phase (`Stop`). Raises `PlanError` for a plan that cannot run, before stepping anything."""
     if scene.object is None or scene.object_qpos is None:
         raise PlanError("the scene has no object to act on")
     compiled = validate_plan(scene, phases, initial_q)
@@ -545,6 +562,7 @@ def execute(
     first_side = compiled[0].side
     settle = runner.run("settle", "settle", first_side, round(settle_s / dt))
     records = []
+    stopped_after: str | None = None
     queue = list(compiled)
     k = 0
     while k < len(queue):
@@ -560,6 +578,11 @@ def execute(
             runner.command[item.columns] = traj.positions[-1]
             runner.apply_command()
         records.append(runner.run(item.phase.name, item.phase.kind, item.side, steps, targets, item.columns))
+        if stop is not None and stop(records[-1], settle.object_final):
+            queue, stopped_after = queue[:k], item.phase.name
+            hold_s = 0.0
+            disturbance = None
+            break
         if replan is not None:
             rest = replan(records[-1], runner.data, runner.command.copy())
             if rest is not None:
@@ -589,5 +612,5 @@ def execute(
         settle=settle, phases=tuple(records), hold=hold, disturbances=tuple(trials), disturbance_skipped=skipped,
         rest_pose=_frozen(settle.object_final), object_mass=float(scene.object.mass),
         object_extents=_frozen(scene.object.extents), table=scene.table, settings=settings,
-        sim_s=sim_s, wall_s=wall_s, wall_s_disturbance=wall_disturbance,
+        sim_s=sim_s, wall_s=wall_s, wall_s_disturbance=wall_disturbance, stopped_after=stopped_after,
     )

@@ -14,10 +14,11 @@ and why. The checks (DESIGN.md, "Judging a plan in physics"):
 * `lifted` — at the end of the plan (start of the hold) the object is ≥ `lift_min_m` (0.10 m)
   above its resting height. `lift_height_m` is that height.
 * `held` — lifted, and during the hold it never dropped more than `drop_max_m` (2 cm) below
-  its height at the start of the hold.
+  its height at the start of the hold (an execution stopped before the hold is not held).
 * `disturbance_ok` — None unless pushes were made (`execute(..., disturbance=...)`); True when in
   every one of the six pushes the object moved less than `push_move_max_m` (5 cm) and turned
-  less than `push_turn_max_rad` (15°). A stricter check, not part of `success`.
+  less than `push_turn_max_rad` (15°). A push that execution stopped early (the object had moved
+  or turned past `Disturbance.stop_*`, the same limits) fails. A stricter check, not part of `success`.
 * `success` — lifted and held, and slide_ok when the plan slides.
 """
 
@@ -29,12 +30,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pregrasp.sim.execute import DisturbanceTrial, ExecutionRecord
+from pregrasp.sim.execute import Disturbance, DisturbanceTrial, ExecutionRecord
 
 LIFT_MIN_M = 0.10
 DROP_MAX_M = 0.02
-PUSH_MOVE_MAX_M = 0.05
-PUSH_TURN_MAX_RAD = math.radians(15.0)
+PUSH_MOVE_MAX_M = Disturbance.stop_move_m  # execution stops a push at these limits
+PUSH_TURN_MAX_RAD = Disturbance.stop_turn_rad
 ON_TABLE_TOLERANCE_M = 0.01
 """A slid object whose centre is more than 1 cm below its resting height has tipped or fallen."""
 
@@ -128,7 +129,7 @@ def _disturbance(record: ExecutionRecord, move_max: float, turn_max: float, reas
         return None
     ok = True
     for trial in record.disturbances:
-        if trial.max_displacement_m >= move_max or trial.max_rotation_rad >= turn_max:
+        if trial.stopped or trial.max_displacement_m >= move_max or trial.max_rotation_rad >= turn_max:
             ok = False
             reasons.append(
                 f"disturbance_ok: a {trial.force_n:.1f} N push along {trial.direction} moved the object "
@@ -163,8 +164,10 @@ def judge(
         touched = any(int(np.max(p.hand_contacts, initial=0)) > 0 for p in record.phases)
         why = "" if touched else "; the hand never touched it"
         reasons.append(f"lifted: the object rose {lift_height * 100:.1f} cm above its resting height (needs {lift_min_m * 100:.0f} cm){why}")
-    held = lifted and drop <= drop_max_m
-    if lifted and not held:
+    held = lifted and drop <= drop_max_m and record.stopped_after is None
+    if lifted and record.stopped_after is not None:
+        reasons.append(f"held: execution was stopped after phase '{record.stopped_after}', before the hold")
+    elif lifted and not held:
         reasons.append(f"held: the object dropped {drop * 100:.1f} cm during the {hold.sim_s:.1f} s hold (limit {drop_max_m * 100:.0f} cm)")
     disturbance_ok = _disturbance(record, push_move_max_m, push_turn_max_rad, reasons)
     success = lifted and held and slide_ok is not False
