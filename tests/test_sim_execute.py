@@ -49,6 +49,7 @@ def test_pushes_of_ten_times_the_weight_break_the_grasp_but_one_weight_does_not(
     for trial in record.disturbances:
         assert trial.force_n == pytest.approx(10 * record.object_mass * 9.81)
         assert trial.max_displacement_m >= 0.05 or trial.max_rotation_rad >= math.radians(15)
+        assert trial.stopped  # stopped at the judge's limits: the rest of the push cannot undo it
     assert judge(record).disturbance_ok is False
 
     plan = sim_fixtures.grasp_plan()
@@ -56,6 +57,7 @@ def test_pushes_of_ten_times_the_weight_break_the_grasp_but_one_weight_does_not(
                      disturbance=Disturbance(factor=1.0))
     verdict = judge(gentle)
     assert verdict.disturbance_ok is True, verdict.reasons
+    assert not any(t.stopped for t in gentle.disturbances)
     assert max(t.max_displacement_m for t in gentle.disturbances) < 0.035
 
 
@@ -94,6 +96,33 @@ def test_execution_is_deterministic():
     assert first.disturbances == second.disturbances
     v1, v2 = judge(first), judge(second)
     assert v1.to_dict() == v2.to_dict()
+
+
+def test_a_stop_after_a_phase_ends_the_execution_and_is_never_held():
+    """`stop` (the planner's physics check: a lift that left the object on the table) ends the
+    execution after that phase: no later phases, no hold, no pushes; the judge cannot call it held."""
+    scene = sim_fixtures.stapler_scene()
+    plan = sim_fixtures.air_plan()
+    seen = []
+
+    def stop(phase, rest):
+        seen.append((phase.name, float(rest[2])))
+        return phase.name == plan.phases[-1].name and phase.object_final[2] - rest[2] < 0.10
+
+    record = execute(scene, plan.phases, plan.initial_q, plan.object_pose, stop=stop)
+    assert [name for name, _ in seen] == [p.name for p in plan.phases]
+    assert all(z == pytest.approx(record.rest_pose[2]) for _, z in seen)
+    assert record.stopped_after == plan.phases[-1].name
+    assert record.hold.sim_s == 0.0 and record.disturbances == ()
+    verdict = judge(record)
+    assert not verdict.lifted and not verdict.held and not verdict.success
+    full = sim_fixtures.air_record()  # without the stop: the same phases, bit for bit
+    assert np.array_equal(full.phases[-1].object_pose, record.phases[-1].object_pose)
+
+    early = execute(scene, plan.phases, plan.initial_q, plan.object_pose, hold_s=0.5, disturbance=None,
+                    stop=lambda phase, rest: phase.name == plan.phases[0].name)
+    assert len(early.phases) == 1 and early.stopped_after == plan.phases[0].name
+    assert any(r.startswith("held:") for r in judge(early).reasons) or not judge(early).lifted
 
 
 # --------------------------------------------------------------------------------------------

@@ -7,6 +7,8 @@ import numpy as np
 import pytest
 
 from pregrasp.sim.physics import DEFAULT_SETTINGS, PhysicsSettings, coupling_tendons, geom_groups, physics_model
+from pregrasp.world.objects import load_library_object
+from pregrasp.world.scene import SUPPORT_GEOM, TABLE_GEOM, TablePose, scene_for
 from tests import sim_fixtures
 
 
@@ -56,6 +58,32 @@ def test_contacts_mix_to_the_documented_values():
             table_contacts += 1
             assert data.contact.friction[i][0] == pytest.approx(scene.object.friction) == 0.4
     assert pad_contacts >= 3 and table_contacts >= 1
+
+
+def test_an_object_of_several_parts_rests_on_the_table_through_its_convex_hull():
+    """The CD's collision model is 16 convex wedges; its table contact is one support geom, its
+    convex hull, that collides with the table alone: a few contacts at rest instead of 4 per
+    wedge, and the hand still touches the wedges."""
+    scene = scene_for(load_library_object("cd"))
+    assert len(scene.object.convex_parts) > 1
+    m = scene.model
+    support = m.geom(SUPPORT_GEOM).id
+    assert m.geom_contype[support] == 0 and m.geom_conaffinity[support] == 0
+    assert support not in scene.object_geoms and len(scene.object_geoms) == len(scene.object.convex_parts)
+    pairs = {(int(m.pair_geom1[p]), int(m.pair_geom2[p])) for p in range(m.npair)}
+    assert (m.geom(TABLE_GEOM).id, support) in pairs
+    model = physics_model(scene)
+    data = mujoco.MjData(model)
+    data.qpos[scene.object_qpos] = scene.object_pose_qpos(TablePose(0.6, -0.3, 0.4))
+    mujoco.mj_forward(model, data)
+    for _ in range(300):
+        mujoco.mj_step(model, data)
+    table = model.geom(TABLE_GEOM).id
+    on_table = [tuple(int(g) for g in data.contact.geom[i]) for i in range(data.ncon) if table in data.contact.geom[i]]
+    object_contacts = [c for c in on_table if set(c) & set(geom_groups(scene).object)]
+    assert 3 <= len(object_contacts) <= 8 and all(support in c for c in object_contacts)
+    dof = model.jnt_dofadr[model.joint("object_free").id]
+    assert float(np.linalg.norm(data.qvel[dof:dof + 3])) < 1e-3  # at rest
 
 
 def test_coupling_tendons_are_the_fingers_j0_j1_pairs():

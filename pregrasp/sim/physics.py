@@ -51,6 +51,8 @@ What the settings cannot fix (measured, reported to the owners of `pregrasp.worl
   the first ~0.1 rad of a squeeze folds the fingertip back and presses nothing.
 * The CD's collision model is 16 convex wedges: pads on their seams get contact normals
   tilted up to 25°, chatter and slip ~10 mm over 15 cm where a one-part card slips ~4 mm.
+  Its table contact is its convex hull (`pregrasp.world.scene`, a support geom colliding with
+  the table alone): 4 contacts at rest instead of 64; the pads still touch the wedges.
 """
 
 from __future__ import annotations
