@@ -92,7 +92,8 @@ class Verdict:
             "hold_drop_m": self.hold_drop_m,
             "disturbance_ok": self.disturbance_ok,
             "disturbances": [
-                {"direction": t.direction, "moved_m": t.max_displacement_m, "turned_deg": math.degrees(t.max_rotation_rad)}
+                {"direction": t.direction, "moved_m": t.max_displacement_m, "turned_deg": math.degrees(t.max_rotation_rad),
+                 "stopped": t.stopped}
                 for t in self.disturbances
             ],
             "object_final_pose": [float(v) for v in self.object_final_pose],
