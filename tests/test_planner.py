@@ -90,17 +90,15 @@ def test_a_physics_check_stops_once_its_verdict_is_certain(cd_planner, cd_plan, 
     original, ended = planner_module.execute, []
 
     def recorded(*args, **kwargs):
-        try:
-            return original(*args, **kwargs)
-        except planner_module._Decided as decided:
-            ended.append(str(decided))
-            raise
+        record = original(*args, **kwargs)
+        ended.append(record.stopped_after)
+        return record
 
     monkeypatch.setattr(planner_module, "execute", recorded)
     planner = Planner(cd_planner.scene, cd_planner.db)
     away = TablePose(cd_plan.final_pose.x + 0.10, cd_plan.final_pose.y, cd_plan.final_pose.yaw)
     assert planner._physics_check(grasp.hands, away) == "not lifted in physics"
-    assert ended == ["not lifted in physics"] and planner.physics_checks_used == 1
+    assert ended == ["lift"] and planner.physics_checks_used == 1  # stopped after the lift: no hold
 
 
 def test_box_already_in_its_region_is_not_slid():

@@ -15,7 +15,7 @@ from pregrasp.sim.run_plan import execute_plan
 from pregrasp.world.objects import load_library_object
 from pregrasp.world.scene import TablePose, scene_for
 
-BOX_IN_FRONT = TablePose(0.664, -0.125, 0.27)  # a §6.1 pose: the food container is grasped with two hands, no slide
+BOX_IN_FRONT = TablePose(0.664, -0.125, 0.27)  # a §6.1 pose: the food container, grasped with two hands
 
 
 @pytest.fixture(scope="module")
@@ -32,7 +32,7 @@ def test_simulate_json_has_the_verdict_fields(box_plan, capsys):
     payload = json.loads(capsys.readouterr().out)
     for key in ("slide_ok", "lifted", "held", "disturbance_ok", "lift_height_m", "object_final_pose", "success"):
         assert key in payload
-    assert payload["slide_ok"] is None  # no slide in this plan
+    assert isinstance(payload["slide_ok"], bool) == plan.slid  # null when the plan makes no slide
     assert code == (0 if payload["success"] else 1)
     assert len(payload["object_final_pose"]) == 7
 
