@@ -433,7 +433,7 @@ class Planner:
             if nearest is None or bounds.distance(landed.x, landed.y) < nearest[0]:
                 nearest = (bounds.distance(landed.x, landed.y), slide, landed)
             if ended_in and bounds.contains(landed.x, landed.y):
-                if self._physics_check(grasp.hands, landed) is None:
+                if self._approach_free(grasp.hands, landed) and self._physics_check(grasp.hands, landed) is None:
                     return slide, landed, grasp
                 landings.append((float(np.hypot(landed.x - goal.x, landed.y - goal.y)), slide, landed))
             if k == self.config.slide_corrections:
@@ -450,6 +450,17 @@ class Planner:
             raise PlanningFailure(f"in physics the slide leaves the object at ({landed.x:.3f}, {landed.y:.3f}), and there {found.reason}")
         _, slide, landed = nearest
         raise FellShort(f"in physics the slide leaves the object at ({landed.x:.3f}, {landed.y:.3f}), outside the final region", slide, landed)
+
+    def _approach_free(self, hands: Sequence[HandGrasp], object_pose: TablePose) -> bool:
+        """Whether the opened hands at their approach poses are collision-free with the object at
+        `object_pose`: the goal of the free motion to the grasp (`_TrajectoryBuilder.build`). A
+        grasp found at a slide's goal and reused where physics left the object (turned by a few
+        degrees) may have its approach inside the object there."""
+        self.query.set_configuration(self.home, object_pose)
+        for h in hands:
+            self.query.set_arm(h.side, np.asarray(h.approach_arm_q))
+            self.query.set_joints(h.open_hand_q)
+        return not self.query.in_collision()
 
     def _aimed(self, start_pose: TablePose, performed: Sequence[Performed], adapted: AdaptedPreshape, current: TablePose,
                slide: SlidePlan, goal: TablePose, landed: TablePose, bounds: RegionBounds,
@@ -654,7 +665,35 @@ class _TrajectoryBuilder:
         self._append(name, kind, traj, object_moves)
 
     def _planned(self, name: str, kind: str, names: Sequence[str], goal: Mapping[str, float], object_pose: TablePose, allow=()) -> None:
-        """A collision-free motion by RRT-Connect (straight when the segment is free)."""
+        """A collision-free motion by RRT-Connect (straight when the segment is free). When the
+        joint motion of two arms is not found, the arms move one after the other, in either
+        order (the other arm held at its start, then at its goal): a sequence of two motions in
+        the 31-D subspaces of one arm and hand is much easier for RRT-Connect to find than one
+        in their 62-D product, and it exists whenever each arm's path avoids the other arm's
+        end pose (e.g. two palms coming down on either side of a box)."""
+        try:
+            self._planned_once(name, kind, names, goal, object_pose, allow)
+            return
+        except PlanningFailure as failure:
+            sides = [s for s in self.robot.sides if any(n in names for n in self._joints([s]))]
+            if len(sides) < 2:
+                raise
+            first = failure
+        for order in (sides, sides[::-1]):
+            count, state = len(self.phases), dict(self.state)
+            try:
+                for side in order:
+                    part = [n for n in self._joints([side]) if n in names]
+                    self._planned_once(name, kind, part, {n: goal[n] for n in part if n in goal}, object_pose, allow)
+                return
+            except PlanningFailure:
+                del self.phases[count:]
+                self.state = state
+        raise first
+
+    def _planned_once(self, name: str, kind: str, names: Sequence[str], goal: Mapping[str, float], object_pose: TablePose,
+                      allow=()) -> None:
+        """One RRT-Connect motion of `names` (`_planned`)."""
         self._sync_query(object_pose)
         start = self._vector(names)
         end = self._vector(names, goal)
