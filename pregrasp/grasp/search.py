@@ -94,6 +94,7 @@ class GraspSearchConfig:
     grid: int = 3
     refinements: int = 1
     reach_radius: float = 1.10
+    lead_solutions: int = 3  # two hands: arm poses of the lead hand tried when the other arm has none beside it (`_evaluate`)
     ik_restarts: int = 4  # seeded random restarts of the arm IK from home (a local solver: from home the elbow of a low side grasp ends in the torso)
     max_candidates: int = 600  # per grasp type and refinement pass: the budget (a count, so that plans do not depend on machine speed)
     time_limit_s: float = 60.0  # a safety net only: a search cut by wall-clock time is not repeatable
@@ -682,7 +683,10 @@ class GraspSearch:
     def _set_hand(self, side: str, values: Mapping[str, float]) -> None:
         set_hand(self.query, self._chains[side], values)
 
-    def _place_hand(self, side: str, palm: Pose, opened: Mapping[str, float]) -> tuple[np.ndarray, np.ndarray, Pose] | None:
+    def _place_hand(self, side: str, palm: Pose, opened: Mapping[str, float],
+                    exclude: Sequence[np.ndarray] = ()) -> tuple[np.ndarray, np.ndarray, Pose] | None:
+        """Collision-free arm poses of `side` with its palm at `palm` and at the approach (the
+        grasp's arm pose none of `exclude`: solutions already tried), or None."""
         cfg = self.config
         if np.linalg.norm(palm.pos - self.query.shoulder_position(side)) > cfg.reach_radius:
             self._reject("out of reach")
@@ -702,6 +706,8 @@ class GraspSearch:
 
         def free_at_palm(q: np.ndarray) -> bool:
             # the opened hand at the grasp pose touches nothing yet (the pre-grasp pose)
+            if any(np.max(np.abs(q - other)) < 1e-2 for other in exclude):
+                return False
             self.query.set_arm(side, q)
             return not self.query.in_collision(tolerance=self.config.contact_tolerance)
 
@@ -710,7 +716,7 @@ class GraspSearch:
         # of this search (its neighbours come next: a local solver finds their arm poses from there),
         # then home with seeded random restarts
         for seed in [*self.seeds.get(side, ()), *self._placed.get(side, ()), None]:
-            grasp = ik.solve(palm, seed=seed, restarts=0 if seed is not None else cfg.ik_restarts, rng=np.random.default_rng(0), accept=free_at_palm)
+            grasp = ik.solve(palm, seed=seed, restarts=0 if seed is not None else cfg.ik_restarts * (1 + len(exclude)), rng=np.random.default_rng(0), accept=free_at_palm)
             if grasp.success:
                 break
         if not grasp.success:
@@ -729,6 +735,32 @@ class GraspSearch:
         self.query.set_arm(side, grasp.q)
         return grasp.q, back.q, approach
 
+    def _place_hands(self, template: GraspTemplate, palms: Mapping[str, Pose]) -> dict | None:
+        """Each hand's arm placed in turn (`_place_hand`), the later ones beside the arms placed
+        before. The IK is local: the lead arm's first collision-free pose may leave the other arm
+        none (two palms on a box in front of the body: the right elbow swung inward where the
+        left arm must pass), so up to `lead_solutions` of the lead's arm poses are tried, each
+        found from the next IK seed. {side: ((arm q, approach q, approach pose), opened, closed)}."""
+        lead = template.hands[0]
+        tried: list[np.ndarray] = []
+        home = self.scene.home_configuration()
+        for _ in range(self.config.lead_solutions if len(template.hands) > 1 else 1):
+            if tried:
+                self.query.set_configuration(home)  # the other arms back at home for the lead's next pose
+            placed = {}
+            for side in template.hands:
+                opened, closed = self._open_hand(side, template)
+                placement = self._place_hand(side, palms[side], opened, exclude=tried if side == lead else ())
+                if placement is None:
+                    break
+                placed[side] = (placement, opened, closed)
+            if len(placed) == len(template.hands):
+                return placed
+            if lead not in placed:
+                return None  # the lead has no (further) collision-free arm pose
+            tried.append(placed[lead][0][0])
+        return None
+
     def _hand_shell(self, side: str, opened: Mapping[str, float]) -> HandShell:
         key = (side, *sorted(opened.items()))
         if key not in self._shells:
@@ -736,14 +768,10 @@ class GraspSearch:
         return self._shells[key]
 
     def _evaluate(self, template: GraspTemplate, palms: Mapping[str, Pose]) -> tuple[float, tuple[GraspContact, ...], list[HandGrasp]] | None:
+        placed = self._place_hands(template, palms)
+        if placed is None:
+            return None
         hands = []
-        placed = {}
-        for side in template.hands:
-            opened, closed = self._open_hand(side, template)
-            placement = self._place_hand(side, palms[side], opened)
-            if placement is None:
-                return None
-            placed[side] = (placement, opened, closed)
         for side in template.hands:  # both arms are placed: now close the fingers
             (arm_q, _, _), _, _ = placed[side]
             self.query.set_arm(side, arm_q)
