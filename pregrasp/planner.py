@@ -44,7 +44,7 @@ from pregrasp.adapt.preshapes import AdaptedPreshape, PreshapeAdapter, adapt_pre
 from pregrasp.adapt.rating import ManipulationWeights, manipulation_score
 from pregrasp.classify.classifier import classify
 from pregrasp.grasp.contacts import GRAVITY
-from pregrasp.grasp.search import HAND_FRICTION, GraspResult, GraspSearch, GraspSearchConfig, HandGrasp, template_from_grasp_type
+from pregrasp.grasp.search import ARMS_CANNOT_LIFT, HAND_FRICTION, GraspResult, GraspSearch, GraspSearchConfig, HandGrasp, template_from_grasp_type
 from pregrasp.knowledge.regions import RegionBounds, resolve_region
 from pregrasp.knowledge.schema import ObjectCategory, TemplateDatabase
 from pregrasp.manipulate.slide import SlideConfig, SlidePlan, SlidePlanner
@@ -551,8 +551,8 @@ class Planner:
         try:
             builder.grasp_tail(hands, object_pose)  # the plan's own last phases
         except PlanningFailure:  # kinematics alone rules it out: no physics check spent on it
-            self._physics_verdicts[key] = "cannot lift (IK)"
-            return "cannot lift (IK)"
+            self._physics_verdicts[key] = ARMS_CANNOT_LIFT
+            return ARMS_CANNOT_LIFT
         self.physics_checks_used += 1
         self.stats["physics_checks"] = self.physics_checks_used
         self._physics_verdicts[key] = why = self._physics_lift(builder, initial, hands, object_pose)
@@ -996,8 +996,15 @@ class _TrajectoryBuilder:
         solver.mink_limits = [mink.ConfigurationLimit(model)]
         return solver
 
+    def _robot_contacts(self) -> set[tuple[str, str]]:
+        """The pairs of robot geoms in contact with each other at the query's state."""
+        return {(c.geom1, c.geom2) for c in self.query.collisions() if c.kind == "robot-robot"}
+
     def _lift(self, hands: Sequence[HandGrasp], names: Sequence[str], object_pose: TablePose, height: float) -> None:
-        """Raise the palm(s) straight up by `height` in 1 cm steps (IK, seeded step to step)."""
+        """Raise the palm(s) straight up by `height` in 1 cm steps (IK, seeded step to step); no
+        step may bring robot parts into contact that were not in contact at the grasp (physics:
+        two palms on a book in front of the body, the left elbow met the right shoulder 8 cm up
+        and pushed the left palm off the book)."""
         steps = max(1, int(round(height / 0.01)))
         self._sync_query(object_pose)
         palms = {h.side: self.query.palm_pose(h.side) for h in hands}
@@ -1005,6 +1012,7 @@ class _TrajectoryBuilder:
         fingers = {s: self._vector(self.robot.finger_joints(s)) for s in palms}
         waypoints = [self._vector(names)]
         solvers = {side: self._wrist_locked_ik(side, seeds[side]) for side in palms}
+        touching = self._robot_contacts()  # e.g. two hands' fingertips meeting round the object: they rise together
         for k in range(1, steps + 1):
             row = []
             for side, palm in palms.items():
@@ -1014,6 +1022,12 @@ class _TrajectoryBuilder:
                     raise PlanningFailure(f"the {side} arm cannot lift the object {0.01 * k:.2f} m")
                 seeds[side] = result.q
                 row.append(np.concatenate([result.q, fingers[side]]))
+            for side in palms:
+                self.query.set_arm(side, seeds[side])
+            new = self._robot_contacts() - touching
+            if new:
+                a, b = sorted(new)[0]
+                raise PlanningFailure(f"the arms collide when they lift the object {0.01 * k:.2f} m ({a} / {b})")
             waypoints.append(np.concatenate(row))
         self._through("lift", "lift", names, np.array(waypoints), 0.01 / self.p.config.lift_speed, object_moves=True)
 

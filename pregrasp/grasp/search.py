@@ -160,6 +160,9 @@ def palm_squeeze(template: GraspTemplate) -> bool:
     return len(template.hands) > 1
 
 
+ARMS_CANNOT_LIFT = "cannot lift (IK)"  # a validation's verdict on the arm poses by kinematics alone (`GraspSearch._evaluate`)
+
+
 def _distinct(poses: Sequence[Pose]) -> list[Pose]:
     """The poses in order without repeats (to 0.1 mm and 1e-4 in rotation), e.g. grid heights
     that a rise above the table brought to the same place."""
@@ -735,22 +738,21 @@ class GraspSearch:
         self.query.set_arm(side, grasp.q)
         return grasp.q, back.q, approach
 
-    def _place_hands(self, template: GraspTemplate, palms: Mapping[str, Pose]) -> dict | None:
+    def _place_hands(self, template: GraspTemplate, palms: Mapping[str, Pose], tried: dict[str, list[np.ndarray]]) -> dict | None:
         """Each hand's arm placed in turn (`_place_hand`), the later ones beside the arms placed
         before. The IK is local: the lead arm's first collision-free pose may leave the other arm
         none (two palms on a box in front of the body: the right elbow swung inward where the
         left arm must pass), so up to `lead_solutions` of the lead's arm poses are tried, each
         found from the next IK seed. {side: ((arm q, approach q, approach pose), opened, closed)}."""
         lead = template.hands[0]
-        tried: list[np.ndarray] = []
         home = self.scene.home_configuration()
-        for _ in range(self.config.lead_solutions if len(template.hands) > 1 else 1):
-            if tried:
+        for attempt in range(self.config.lead_solutions if len(template.hands) > 1 else 1):
+            if attempt:
                 self.query.set_configuration(home)  # the other arms back at home for the lead's next pose
             placed = {}
             for side in template.hands:
                 opened, closed = self._open_hand(side, template)
-                placement = self._place_hand(side, palms[side], opened, exclude=tried if side == lead else ())
+                placement = self._place_hand(side, palms[side], opened, exclude=tried[side])
                 if placement is None:
                     break
                 placed[side] = (placement, opened, closed)
@@ -758,7 +760,7 @@ class GraspSearch:
                 return placed
             if lead not in placed:
                 return None  # the lead has no (further) collision-free arm pose
-            tried.append(placed[lead][0][0])
+            tried[lead].append(placed[lead][0][0])
         return None
 
     def _hand_shell(self, side: str, opened: Mapping[str, float]) -> HandShell:
@@ -768,9 +770,28 @@ class GraspSearch:
         return self._shells[key]
 
     def _evaluate(self, template: GraspTemplate, palms: Mapping[str, Pose]) -> tuple[float, tuple[GraspContact, ...], list[HandGrasp]] | None:
-        placed = self._place_hands(template, palms)
+        """The grasp of `template` with the palms at `palms`, rated, or None. With two hands,
+        when the validation rules out the arm poses by kinematics alone (`ARMS_CANNOT_LIFT`:
+        e.g. the elbow of the arm placed last meets the other arm's shoulder as they lift), the
+        last arm's next pose is tried, up to `lead_solutions` times."""
+        tried: dict[str, list[np.ndarray]] = {side: [] for side in template.hands}
+        for _ in range(self.config.lead_solutions if len(template.hands) > 1 else 1):
+            result = self._evaluate_placed(template, palms, tried)
+            if result != ARMS_CANNOT_LIFT:
+                return result
+            last = template.hands[-1]
+            tried[last].append(self._last_arm_q)
+            self.query.set_configuration(self.scene.home_configuration())
+        return None
+
+    def _evaluate_placed(self, template: GraspTemplate, palms: Mapping[str, Pose],
+                         tried: dict[str, list[np.ndarray]]) -> tuple[float, tuple[GraspContact, ...], list[HandGrasp]] | str | None:
+        """`_evaluate` with arm poses none of `tried`; `ARMS_CANNOT_LIFT` when the validation
+        says so."""
+        placed = self._place_hands(template, palms, tried)
         if placed is None:
             return None
+        self._last_arm_q = np.asarray(placed[template.hands[-1]][0][0])
         hands = []
         for side in template.hands:  # both arms are placed: now close the fingers
             (arm_q, _, _), _, _ = placed[side]
@@ -801,7 +822,7 @@ class GraspSearch:
             self.query.set_object(self._object_pose)
             if why is not None:
                 self._reject(why)
-                return None
+                return ARMS_CANNOT_LIFT if why == ARMS_CANNOT_LIFT else None
         return eps, contacts, hands
 
     def search(self, template: GraspTemplate, object_pose: TablePose, started: float | None = None, limit: int | None = None) -> GraspResult:
