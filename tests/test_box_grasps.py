@@ -137,3 +137,33 @@ def test_pads_dragging_a_heavy_book_press_with_the_force_whose_friction_beats_th
     torque = sum(planner.query.point_jacobian(c.distal_body, p, dofs).T @ f for c, p, f in pads)
     gains = np.array([planner.servo_gains[j] for j in arm])
     assert np.allclose((pushed["right"][0] - start) * gains, torque, atol=1e-6)
+
+
+def test_two_palms_in_front_of_the_body_take_the_lead_arm_pose_that_leaves_the_other_arm_room(db):
+    """The book in front of the body right of centre: the right arm's first collision-free pose
+    swings its elbow where the left arm must pass; the search goes on to the right arm's next
+    pose (`lead_solutions`). The grasp's approach is free where it was found, not with the book
+    moved toward the right palm by more than the approach clearance."""
+    from dataclasses import replace
+
+    pose = TablePose(0.664, -0.125, 0.274)
+    planner = Planner(scene_for(load_library_object("dictionary")), db, PlannerConfig(physics_check=False))
+    template = template_from_grasp_type(db.grasp_types["two_handed_side_grasp"])
+    config = planner.grasps.config
+    try:
+        planner.grasps.config = replace(config, lead_solutions=1)
+        planner.query.set_configuration(planner.home, pose)
+        assert not planner.grasps.search(template, pose).success
+    finally:
+        planner.grasps.config = config
+    planner.query.set_configuration(planner.home, pose)
+    grasp = planner.grasps.search(template, pose)
+    assert grasp.success, grasp.reason
+    planner.query.set_configuration(planner.home, pose)
+    for h in grasp.hands:
+        planner.query.set_arm(h.side, np.asarray(h.arm_q))
+    assert not any(c.kind == "robot-robot" for c in planner.query.collisions())
+    assert planner._approach_free(grasp.hands, pose)
+    right = next(h for h in grasp.hands if h.side == "right")
+    back = right.palm_pose.rot[:, 1] * (config.clearance + 0.01)  # from the book toward the right hand
+    assert not planner._approach_free(grasp.hands, TablePose(pose.x + back[0], pose.y + back[1], pose.yaw))
