@@ -44,7 +44,7 @@ from pregrasp.adapt.preshapes import HAND_FRICTION, AdaptedPreshape, PreshapeAda
 from pregrasp.adapt.rating import ManipulationWeights, manipulation_score
 from pregrasp.classify.classifier import classify
 from pregrasp.grasp.contacts import GRAVITY
-from pregrasp.grasp.search import HAND_FRICTION, GraspResult, GraspSearch, GraspSearchConfig, HandGrasp, template_from_grasp_type
+from pregrasp.grasp.search import ARMS_CANNOT_LIFT, HAND_FRICTION, GraspResult, GraspSearch, GraspSearchConfig, HandGrasp, template_from_grasp_type
 from pregrasp.knowledge.regions import RegionBounds, resolve_region
 from pregrasp.knowledge.schema import ObjectCategory, TemplateDatabase
 from pregrasp.manipulate.slide import SlideConfig, SlidePlan, SlidePlanner
@@ -451,7 +451,7 @@ class Planner:
             if nearest is None or bounds.distance(landed.x, landed.y) < nearest[0]:
                 nearest = (bounds.distance(landed.x, landed.y), slide, landed)
             if ended_in and bounds.contains(landed.x, landed.y):
-                if self._physics_check(grasp.hands, landed) is None:
+                if self._approach_free(grasp.hands, landed) and self._physics_check(grasp.hands, landed) is None:
                     return slide, landed, grasp
                 landings.append((float(np.hypot(landed.x - goal.x, landed.y - goal.y)), slide, landed))
             if k == self.config.slide_corrections:
@@ -468,6 +468,17 @@ class Planner:
             raise PlanningFailure(f"in physics the slide leaves the object at ({landed.x:.3f}, {landed.y:.3f}), and there {found.reason}")
         _, slide, landed = nearest
         raise FellShort(f"in physics the slide leaves the object at ({landed.x:.3f}, {landed.y:.3f}), outside the final region", slide, landed)
+
+    def _approach_free(self, hands: Sequence[HandGrasp], object_pose: TablePose) -> bool:
+        """Whether the opened hands at their approach poses are collision-free with the object at
+        `object_pose`: the goal of the free motion to the grasp (`_TrajectoryBuilder.build`). A
+        grasp found at a slide's goal and reused where physics left the object (turned by a few
+        degrees) may have its approach inside the object there."""
+        self.query.set_configuration(self.home, object_pose)
+        for h in hands:
+            self.query.set_arm(h.side, np.asarray(h.approach_arm_q))
+            self.query.set_joints(h.open_hand_q)
+        return not self.query.in_collision()
 
     def _aimed(self, start_pose: TablePose, performed: Sequence[Performed], adapted: AdaptedPreshape, current: TablePose,
                slide: SlidePlan, goal: TablePose, landed: TablePose, bounds: RegionBounds,
@@ -558,8 +569,8 @@ class Planner:
         try:
             builder.grasp_tail(hands, object_pose)  # the plan's own last phases
         except PlanningFailure:  # kinematics alone rules it out: no physics check spent on it
-            self._physics_verdicts[key] = "cannot lift (IK)"
-            return "cannot lift (IK)"
+            self._physics_verdicts[key] = ARMS_CANNOT_LIFT
+            return ARMS_CANNOT_LIFT
         self.physics_checks_used += 1
         self.stats["physics_checks"] = self.physics_checks_used
         self._physics_verdicts[key] = why = self._physics_lift(builder, initial, hands, object_pose)
@@ -660,7 +671,35 @@ class _TrajectoryBuilder:
         self._append(name, kind, traj, object_moves)
 
     def _planned(self, name: str, kind: str, names: Sequence[str], goal: Mapping[str, float], object_pose: TablePose, allow=()) -> None:
-        """A collision-free motion by RRT-Connect (straight when the segment is free)."""
+        """A collision-free motion by RRT-Connect (straight when the segment is free). When the
+        joint motion of two arms is not found, the arms move one after the other, in either
+        order (the other arm held at its start, then at its goal): a sequence of two motions in
+        the 31-D subspaces of one arm and hand is much easier for RRT-Connect to find than one
+        in their 62-D product, and it exists whenever each arm's path avoids the other arm's
+        end pose (e.g. two palms coming down on either side of a box)."""
+        try:
+            self._planned_once(name, kind, names, goal, object_pose, allow)
+            return
+        except PlanningFailure as failure:
+            sides = [s for s in self.robot.sides if any(n in names for n in self._joints([s]))]
+            if len(sides) < 2:
+                raise
+            first = failure
+        for order in (sides, sides[::-1]):
+            count, state = len(self.phases), dict(self.state)
+            try:
+                for side in order:
+                    part = [n for n in self._joints([side]) if n in names]
+                    self._planned_once(name, kind, part, {n: goal[n] for n in part if n in goal}, object_pose, allow)
+                return
+            except PlanningFailure:
+                del self.phases[count:]
+                self.state = state
+        raise first
+
+    def _planned_once(self, name: str, kind: str, names: Sequence[str], goal: Mapping[str, float], object_pose: TablePose,
+                      allow=()) -> None:
+        """One RRT-Connect motion of `names` (`_planned`)."""
         self._sync_query(object_pose)
         start = self._vector(names)
         end = self._vector(names, goal)
@@ -963,8 +1002,15 @@ class _TrajectoryBuilder:
         solver.mink_limits = [mink.ConfigurationLimit(model)]
         return solver
 
+    def _robot_contacts(self) -> set[tuple[str, str]]:
+        """The pairs of robot geoms in contact with each other at the query's state."""
+        return {(c.geom1, c.geom2) for c in self.query.collisions() if c.kind == "robot-robot"}
+
     def _lift(self, hands: Sequence[HandGrasp], names: Sequence[str], object_pose: TablePose, height: float) -> None:
-        """Raise the palm(s) straight up by `height` in 1 cm steps (IK, seeded step to step)."""
+        """Raise the palm(s) straight up by `height` in 1 cm steps (IK, seeded step to step); no
+        step may bring robot parts into contact that were not in contact at the grasp (physics:
+        two palms on a book in front of the body, the left elbow met the right shoulder 8 cm up
+        and pushed the left palm off the book)."""
         steps = max(1, int(round(height / 0.01)))
         self._sync_query(object_pose)
         palms = {h.side: self.query.palm_pose(h.side) for h in hands}
@@ -972,6 +1018,7 @@ class _TrajectoryBuilder:
         fingers = {s: self._vector(self.robot.finger_joints(s)) for s in palms}
         waypoints = [self._vector(names)]
         solvers = {side: self._wrist_locked_ik(side, seeds[side]) for side in palms}
+        touching = self._robot_contacts()  # e.g. two hands' fingertips meeting round the object: they rise together
         for k in range(1, steps + 1):
             row = []
             for side, palm in palms.items():
@@ -981,6 +1028,12 @@ class _TrajectoryBuilder:
                     raise PlanningFailure(f"the {side} arm cannot lift the object {0.01 * k:.2f} m")
                 seeds[side] = result.q
                 row.append(np.concatenate([result.q, fingers[side]]))
+            for side in palms:
+                self.query.set_arm(side, seeds[side])
+            new = self._robot_contacts() - touching
+            if new:
+                a, b = sorted(new)[0]
+                raise PlanningFailure(f"the arms collide when they lift the object {0.01 * k:.2f} m ({a} / {b})")
             waypoints.append(np.concatenate(row))
         self._through("lift", "lift", names, np.array(waypoints), 0.01 / self.p.config.lift_speed, object_moves=True)
 
