@@ -24,11 +24,12 @@ if TYPE_CHECKING:
 
 # §7.1 stopped each single-class plan after 15 min (900 s) without success. The paper's
 # categories planner took 2.1 + 5.6 + 17.0 = 24.7 s per plan on average (Table 2, pre-grasp);
-# ours takes about 2.7 s on a shared 2-core machine (small run, docs/benchmarks.md). The cap
-# is scaled by that ratio: 900 s × 2.7 / 24.7 ≈ 98 s, rounded to 100 s.
-OUR_TABLE2_MEAN_PLAN_S = 2.7
+# ours, which also plays its slides and checks its grasps in physics, takes 12.4 s on a shared
+# 2-core machine (Table 2, 3 poses per object, docs/benchmarks.md). The cap is scaled by that
+# ratio: 900 s × 12.4 / 24.7 ≈ 452 s, rounded to 450 s.
+OUR_TABLE2_MEAN_PLAN_S = 12.4
 PAPER_TABLE2_MEAN_PLAN_S = 24.7
-TABLE4_TIME_CAP_S = 100.0
+TABLE4_TIME_CAP_S = 450.0
 
 
 @dataclass(frozen=True)
