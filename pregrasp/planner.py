@@ -89,6 +89,7 @@ class PlannerConfig:
     physics_hold_s: float = 2.0  # s the check holds the object after the lift: as long as the judge does (a stapler held 0.5 s slid out during the judge's 2 s)
     physics_slides: int = 6  # slides executed in physics per plan at most (with `physics_check`)
     slide_corrections: int = 2  # a slide that falls short in physics is aimed past its target by the shortfall this often
+    slide_rest_s: float = 2.0  # s a slide played in physics goes on after the retreat, the hand still, so its landing is where the object rests
 
 
 Performed = tuple[AdaptedPreshape, SlidePlan, TablePose]
@@ -409,7 +410,9 @@ class Planner:
         if isinstance(record, str):
             raise PlanningFailure(record)
         ended_in = judge(record, Rectangle(region.x_min, region.x_max, region.y_min, region.y_max) if region else None).slide_ok
-        landed = table_pose_of(record.phases[-1].object_final, self.scene.object.roll_axis)
+        # where the object comes to rest after the retreat: a bat released from a drag rolls on
+        # (1.2 cm during the arm's next motion), and the grasp must be planned where it stops
+        landed = table_pose_of(record.hold.object_final, self.scene.object.roll_axis)
         if landed is None:
             raise PlanningFailure("in physics the slide tipped the object over")
         return bool(ended_in), landed
@@ -431,7 +434,7 @@ class Planner:
             initial.update(zip(p.trajectory.joint_names, map(float, p.trajectory.end)))
         phases = [Phase(p.name, p.kind, p.trajectory) for p in builder.phases[builder.first_contact_phase:]]
         return self._timed("pregrasp", execute, self.scene, phases, np.array([initial[n] for n in self._names]), start_pose,
-                           hold_s=0.0, disturbance=None)
+                           hold_s=self.config.slide_rest_s, disturbance=None)
 
     def _landed(self, start_pose: TablePose, performed: Sequence[Performed], adapted: AdaptedPreshape, current: TablePose,
                 slide: SlidePlan, grasp: GraspResult, types: Sequence, bounds: RegionBounds, seed: int,
