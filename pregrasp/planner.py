@@ -22,8 +22,8 @@ phase is a joint trajectory of the acting arm(s) and hand(s) at a fixed dt.
 
 Physics (`PlannerConfig.physics_check`): the kinematic model assumes the object moves rigidly
 with the fingers. Each stable grasp is also closed and lifted in MuJoCo (`_physics_check`), and
-a slide that ends in a grasp is played in MuJoCo from the plan's start (`_physics_slides`): the
-grasp is planned where the object lands there, and a slide that falls short of F is aimed past
+a slide that ends in a grasp is played in MuJoCo from the end of its free approach
+(`_physics_slides`): the grasp is planned where the object comes to rest there, and a slide that falls short of F is aimed past
 its target by the shortfall (`_landed`). A plan's `final_pose` is therefore where execution
 leaves the object, not where the kinematic slide put it.
 """
@@ -44,7 +44,7 @@ from pregrasp.adapt.preshapes import HAND_FRICTION, AdaptedPreshape, PreshapeAda
 from pregrasp.adapt.rating import ManipulationWeights, manipulation_score
 from pregrasp.classify.classifier import classify
 from pregrasp.grasp.contacts import GRAVITY
-from pregrasp.grasp.search import ARMS_CANNOT_LIFT, HAND_FRICTION, GraspResult, GraspSearch, GraspSearchConfig, HandGrasp, template_from_grasp_type
+from pregrasp.grasp.search import ARMS_CANNOT_LIFT, GraspResult, GraspSearch, GraspSearchConfig, HandGrasp, template_from_grasp_type
 from pregrasp.knowledge.regions import RegionBounds, resolve_region
 from pregrasp.knowledge.schema import ObjectCategory, TemplateDatabase
 from pregrasp.manipulate.slide import SlideConfig, SlidePlan, SlidePlanner
@@ -54,7 +54,7 @@ from pregrasp.motion.trajectory import JointTrajectory
 from pregrasp.plan import Plan, PlanPhase
 from pregrasp.sim.execute import ExecutionRecord, Phase, PhaseRecord, execute
 from pregrasp.sim.judge import LIFT_MIN_M, Rectangle, judge
-from pregrasp.world.kinematics import FingerChain, Pose, SceneQuery, arm_ik, finger_chains
+from pregrasp.world.kinematics import FingerChain, Pose, SceneQuery, arm_ik, arm_servo_limits, finger_chains
 from pregrasp.world.scene import Scene, TablePose, table_pose_of, yaw_rotation
 
 STRATEGIES = ("pregrasp", "direct")
@@ -389,10 +389,11 @@ class Planner:
 
     def _physics_slides(self, start_pose: TablePose, slides: Sequence[Performed], seed: int,
                         region: RegionBounds | None = None) -> tuple[bool, TablePose]:
-        """Execute the plan's slide phases (`_TrajectoryBuilder.slide_phases`) in physics, from the
-        plan's start configuration and `start_pose`, as `pregrasp.sim` will: (whether the last
-        slide ended in `region` the way the judge reads it — centre inside, still on the table —,
-        the object's pose after the hand's retreat). Raises `PlanningFailure` when the object no
+        """Execute the plan's slide phases (`_TrajectoryBuilder.slide_phases`) in physics, with
+        the object at `start_pose`, as `pregrasp.sim` will (from the end of the first slide's free
+        approach, `_play_slides`): (whether the last slide ended in `region` the way the judge
+        reads it — centre inside, still on the table —, where the object rests `slide_rest_s`
+        after the hand's retreat). Raises `PlanningFailure` when the object no
         longer lies upright on the table.
         The kinematic slide assumes the object moves rigidly with the hand; in physics the pads
         creep under the drag (a 0.45 kg tin pulled by its lid slipped 8 cm in the hand over
@@ -828,7 +829,7 @@ class _TrajectoryBuilder:
             if not own:
                 continue
             joints = self.robot.ik_joints(h.side)
-            dofs = np.array([m.jnt_dofadr[m.joint(j).id] for j in joints])
+            dofs, _ = arm_servo_limits(self.p.scene, h.side)
             gains = np.array([self.p.servo_gains[j] for j in joints])
             limits = np.array([m.joint(j).range for j in joints])
             self.query.set_arm(h.side, paths[h.side][0])
@@ -973,11 +974,9 @@ class _TrajectoryBuilder:
         palm along the unit `direction`: c = dᵀ J K⁻¹ Jᵀ d, J the point's Jacobian in the arm and
         wrist joints at the current state, K their servo gains (a force F along d moves the point
         F c back from where the servos are commanded)."""
-        m = self.p.scene.model
-        joints = self.robot.ik_joints(side)
-        dofs = np.array([m.jnt_dofadr[m.joint(j).id] for j in joints])
-        jac = self.query.point_jacobian(m.body(self.robot.palm_body(side)).id, point, dofs)
-        return float(direction @ jac @ np.diag([1.0 / self.p.servo_gains[j] for j in joints]) @ jac.T @ direction)
+        dofs, _ = arm_servo_limits(self.p.scene, side)
+        jac = self.query.point_jacobian(self.p.scene.model.body(self.robot.palm_body(side)).id, point, dofs)
+        return float(direction @ jac @ np.diag([1.0 / self.p.servo_gains[j] for j in self.robot.ik_joints(side)]) @ jac.T @ direction)
 
     def palm_depth(self, side: str, point: np.ndarray, normal: np.ndarray, palms: int) -> float:
         """How far (m) a palm is commanded into the object (at least `palm_press`) so that its

@@ -39,6 +39,7 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
+from pregrasp.adapt.preshapes import HAND_FRICTION  # the hand's friction μ the grasps are rated with
 from pregrasp.grasp.closing import close_fingers
 from pregrasp.knowledge.schema import GraspType
 from pregrasp.grasp.contacts import GraspContact, carries_weight, grasp_contacts, grasp_epsilon
@@ -46,7 +47,6 @@ from pregrasp.grasp.hand_shell import HandShell, ObstacleShell, face_planes
 from pregrasp.world.kinematics import Pose, SceneQuery, arm_ik, finger_chains, set_hand
 from pregrasp.world.scene import OBJECT_BODY, TablePose, yaw_rotation
 
-HAND_FRICTION = 1.0  # the hand's friction coefficient μ the grasps are rated with (the physics contact model's)
 SIDE_NORMALS = {  # outward normals of the object's sides, in the world frame at the final pose
     "near": np.array([-1.0, 0.0, 0.0]),
     "far": np.array([1.0, 0.0, 0.0]),
@@ -772,7 +772,7 @@ class GraspSearch:
         found from the next IK seed. {side: ((arm q, approach q, approach pose), opened, closed)}."""
         lead = template.hands[0]
         home = self.scene.home_configuration()
-        for attempt in range(self.config.lead_solutions if len(template.hands) > 1 else 1):
+        for attempt in range(self._arm_tries(template)):
             if attempt:
                 self.query.set_configuration(home)  # the other arms back at home for the lead's next pose
             placed = {}
@@ -801,23 +801,24 @@ class GraspSearch:
         e.g. the elbow of the arm placed last meets the other arm's shoulder as they lift), the
         last arm's next pose is tried, up to `lead_solutions` times."""
         tried: dict[str, list[np.ndarray]] = {side: [] for side in template.hands}
-        for _ in range(self.config.lead_solutions if len(template.hands) > 1 else 1):
+        for _ in range(self._arm_tries(template)):
             result = self._evaluate_placed(template, palms, tried)
             if result != ARMS_CANNOT_LIFT:
                 return result
-            last = template.hands[-1]
-            tried[last].append(self._last_arm_q)
             self.query.set_configuration(self.scene.home_configuration())
         return None
+
+    def _arm_tries(self, template: GraspTemplate) -> int:
+        """How many arm poses a grasp's placement may try (`lead_solutions` with two hands)."""
+        return self.config.lead_solutions if len(template.hands) > 1 else 1
 
     def _evaluate_placed(self, template: GraspTemplate, palms: Mapping[str, Pose],
                          tried: dict[str, list[np.ndarray]]) -> tuple[float, tuple[GraspContact, ...], list[HandGrasp]] | str | None:
         """`_evaluate` with arm poses none of `tried`; `ARMS_CANNOT_LIFT` when the validation
-        says so."""
+        says so (the last arm's pose is then added to `tried`)."""
         placed = self._place_hands(template, palms, tried)
         if placed is None:
             return None
-        self._last_arm_q = np.asarray(placed[template.hands[-1]][0][0])
         hands = []
         for side in template.hands:  # both arms are placed: now close the fingers
             (arm_q, _, _), _, _ = placed[side]
@@ -848,7 +849,10 @@ class GraspSearch:
             self.query.set_object(self._object_pose)
             if why is not None:
                 self._reject(why)
-                return ARMS_CANNOT_LIFT if why == ARMS_CANNOT_LIFT else None
+                if why != ARMS_CANNOT_LIFT:
+                    return None
+                tried[template.hands[-1]].append(np.asarray(placed[template.hands[-1]][0][0]))
+                return ARMS_CANNOT_LIFT
         return eps, contacts, hands
 
     def search(self, template: GraspTemplate, object_pose: TablePose, started: float | None = None, limit: int | None = None) -> GraspResult:
@@ -861,10 +865,10 @@ class GraspSearch:
         self._placed = {}
         home = self.scene.home_configuration()
         tried = 0
+        lead = template.hands[0]
+        mirror = self._side_normals(template.approach[lead], object_pose)[0]  # the lead's side: what the hands are mirrored across
         for density in range(1, self.config.refinements + 2):
             per_hand = {side: self.candidates(side, template, object_pose, density) for side in template.hands}
-            lead = template.hands[0]
-            mirror = self._side_normals(template.approach[lead], object_pose)[0]  # the lead's side: what the hands are mirrored across
             for i, palm in enumerate(per_hand[lead]):
                 if tried >= limit:
                     return GraspResult(False, template.name, (), (), 0.0, tried, f"no stable grasp among {tried} candidates (candidate limit)", time.perf_counter() - started)
