@@ -44,7 +44,7 @@ from pregrasp.adapt.preshapes import HAND_FRICTION, AdaptedPreshape, PreshapeAda
 from pregrasp.adapt.rating import ManipulationWeights, manipulation_score
 from pregrasp.classify.classifier import classify
 from pregrasp.grasp.contacts import GRAVITY
-from pregrasp.grasp.search import ARMS_CANNOT_LIFT, GraspResult, GraspSearch, GraspSearchConfig, HandGrasp, template_from_grasp_type
+from pregrasp.grasp.search import ARMS_CANNOT_LIFT, CHECKS_USED_UP, GraspResult, GraspSearch, GraspSearchConfig, HandGrasp, template_from_grasp_type
 from pregrasp.knowledge.regions import RegionBounds, resolve_region
 from pregrasp.knowledge.schema import ObjectCategory, TemplateDatabase
 from pregrasp.manipulate.slide import SlideConfig, SlidePlan, SlidePlanner
@@ -65,7 +65,7 @@ class PlannerConfig:
     # Budgets are counts, so that the same inputs and seed give the same plan on any machine;
     # the wall-clock limits are safety nets only (a plan cut by them is not repeatable).
     grasp_candidates: int = 600  # one grasp type's search (the paper's direct planner capped each at 20 s)
-    plan_grasp_candidates: int = 1200  # all grasp searches of one plan together (found plans used at most ~500 in the small Table 2 run)
+    plan_grasp_candidates: int = 1800  # all grasp searches of one plan together (found plans used at most ~560 in the small Table 2 runs)
     direct_grasp_types: int = 12  # the direct baseline tries this many grasp types at most
     motion_checks: int = 40_000  # collision checks of one RRT-Connect query
     time_budget_s: float = 120.0  # safety net for the whole plan, and for each of its grasp searches
@@ -84,7 +84,12 @@ class PlannerConfig:
     press: float = 0.2  # rad: slide fingers commanded past contact into the object so that they press while dragging
     adaptation_preshapes: int = 4  # adapted preshapes tried, best first
     physics_check: bool = True  # a stable grasp must also close, squeeze and lift the object in physics
-    physics_checks: int = 8  # grasps checked in physics per plan at most (a count: repeatable)
+    physics_checks: int = 12  # grasps checked in physics per plan at most (a count: repeatable)
+    # §4.6's fallbacks need budget left: one grasp search (one object pose, all its grasp types)
+    # tries at most `grasp_candidates` candidates and checks at most `search_physics_checks`
+    # grasps in physics (a CD's first slide target took all 1200 candidates and 8 checks, so
+    # the other targets and the grasp in place were never searched)
+    search_physics_checks: int = 6
     physics_rise: float = 0.8  # the check passes when the object rose this fraction of `lift_height` and stayed up
     physics_hold_s: float = 2.0  # s the check holds the object after the lift: as long as the judge does (a stapler held 0.5 s slid out during the judge's 2 s)
     physics_slides: int = 6  # slides executed in physics per plan at most (with `physics_check`)
@@ -141,6 +146,7 @@ class Planner:
         self.grasp_candidates_used = 0
         self.physics_checks_used = 0
         self.physics_slides_used = 0
+        self._check_limit = self.config.physics_checks  # physics_checks_used may grow to this (`_grasp` lowers it)
         self._physics_verdicts: dict[tuple, str | None] = {}
         self._physics_landings: dict[tuple, ExecutionRecord | str] = {}
         self.grasps.rejections.clear()
@@ -255,8 +261,10 @@ class Planner:
                             if slide.success:
                                 detour = (slide, adapted)
                         continue
+                    tried_targets: list[TablePose] = []  # §4.6: each attempt slides toward another pose in F
                     for attempt in range(self.config.other_targets + 1):
-                        slide = self._timed("pregrasp", self._slide, adapted, current, bounds, rng)
+                        slide = self._timed("pregrasp", self._slide, adapted, current, bounds, rng, avoid=tried_targets)
+                        tried_targets.append(slide.target)
                         if not slide.success:
                             q_m = manipulation_score(bounds.distance(slide.reached.x, slide.reached.y), 1.0 - slide.valid_fraction, False,
                                                      ManipulationWeights(*self.db.rating.beta))
@@ -317,7 +325,7 @@ class Planner:
             tried_in_place.clear()  # §4.2 slides moved the object: every grasp type is new there
         untried = [g for name, g in types.items() if name not in tried_in_place]
         if untried and self._budget_left(started) > 0:
-            grasp = self._grasp(untried, current, started)
+            grasp = self._grasp(untried, current, started, share=False)  # the last search: the plan's whole rest
             if grasp.success:
                 self.stats["grasped_in_place"] = True
                 if grasp.grasp_type not in own:
@@ -350,16 +358,16 @@ class Planner:
         raise PlanningFailure("no stable, reachable, collision-free grasp: " + "; ".join(reasons))
 
     def _slide(self, adapted: AdaptedPreshape, pose: TablePose, bounds: RegionBounds, rng: np.random.Generator | None,
-               target: TablePose | None = None, lag: Sequence[float] = (0.0, 0.0)) -> SlidePlan:
-        """A slide of the object from `pose` into `bounds` (seeded targets), or toward `target`
-        with the object expected to trail the hand by `lag`."""
+               target: TablePose | None = None, lag: Sequence[float] = (0.0, 0.0), avoid: Sequence[TablePose] = ()) -> SlidePlan:
+        """A slide of the object from `pose` into `bounds` (seeded targets, none near `avoid`), or
+        toward `target` with the object expected to trail the hand by `lag`."""
         self.query.set_configuration(self.home, pose)
         sides = [h.side for h in adapted.hands]
         arm_q = {h.side: np.asarray(h.arm_q) for h in adapted.hands}
         hand_q = {h.side: dict(h.hand_q) for h in adapted.hands}
         if target is not None:
             return self.slider.plan_to(sides, arm_q, hand_q, pose, target, lag)
-        return self.slider.plan(sides, arm_q, hand_q, pose, bounds, rng)
+        return self.slider.plan(sides, arm_q, hand_q, pose, bounds, rng, avoid)
 
     def _tips_everywhere(self, adapted: AdaptedPreshape, pose: TablePose, category: ObjectCategory) -> bool:
         """Whether a push at the adaptation's contact height h would tip the object
@@ -516,8 +524,20 @@ class Planner:
         span = float(extents[2]) if approach in ("near", "far", "bottom") else float(min(extents[0], extents[1]))
         return 0.8 * low <= span <= 1.2 * high
 
-    def _grasp(self, grasp_types: Sequence, pose: TablePose, started: float) -> GraspResult:
+    def _grasp(self, grasp_types: Sequence, pose: TablePose, started: float, share: bool = True) -> GraspResult:
+        """The first stable grasp of `grasp_types` (in order) at `pose`. With `share` the search
+        uses at most `grasp_candidates` candidates over all its types and `search_physics_checks`
+        physics checks, else whatever the plan has left."""
         t0 = time.perf_counter()
+        search_left = self.config.grasp_candidates if share else self.config.plan_grasp_candidates
+        if share:
+            self._check_limit = min(self.config.physics_checks, self.physics_checks_used + self.config.search_physics_checks)
+        try:
+            return self._search(grasp_types, pose, search_left, t0)
+        finally:
+            self._check_limit = self.config.physics_checks
+
+    def _search(self, grasp_types: Sequence, pose: TablePose, search_left: int, t0: float) -> GraspResult:
         last = None
         fitting = [g for g in grasp_types if self._fits(g, pose)]
         self.stats["grasp_types_pruned"] = self.stats.get("grasp_types_pruned", 0) + len(grasp_types) - len(fitting)
@@ -530,16 +550,17 @@ class Planner:
         for grasp_type in grasp_types:
             if not set(grasp_type.hand_names) <= set(self.robot.sides):
                 continue
-            left = self.config.plan_grasp_candidates - self.grasp_candidates_used
+            left = min(self.config.plan_grasp_candidates - self.grasp_candidates_used, search_left)
             if left <= 0:
                 break
             self.query.set_configuration(self.home, pose)
             result = self.grasps.search(template_from_grasp_type(grasp_type), pose, limit=left)
             self.grasp_candidates_used += result.candidates
+            search_left -= result.candidates
             if result.reason.endswith("(time limit)"):
                 self.stats["budget_cut"] = True  # the search's wall-clock safety net: not repeatable
             last = result
-            if result.success:
+            if result.success or result.reason.endswith(f"({CHECKS_USED_UP})"):
                 break
         self.timers["grasp"] += time.perf_counter() - t0
         if last is None:
@@ -563,8 +584,8 @@ class Planner:
                *((h.side, *np.round(h.arm_q, 4), *np.round(list(h.hand_q.values()), 4)) for h in hands))
         if key in self._physics_verdicts:  # the same grasp again (e.g. after a §4.2 restart)
             return self._physics_verdicts[key]
-        if self.physics_checks_used >= cfg.physics_checks:
-            return "physics check budget used up"
+        if self.physics_checks_used >= self._check_limit:
+            return CHECKS_USED_UP
         builder = _TrajectoryBuilder(self, 0)
         for h in hands:
             builder.state.update(builder._ik_joint_values(h.side, h.approach_arm_q))

@@ -85,7 +85,8 @@ def test_a_physics_check_stops_once_its_verdict_is_certain(cd_planner, cd_plan, 
     judge's verdict, "not lifted"."""
     import pregrasp.planner as planner_module
 
-    grasp = cd_planner.search_grasp([cd_planner.db.grasp_types[cd_plan.grasp_type]], cd_plan.final_pose)
+    checked = Planner(cd_planner.scene, cd_planner.db)  # a grasp the arm can lift: found with the physics check
+    grasp = checked.search_grasp([cd_planner.db.grasp_types[cd_plan.grasp_type]], cd_plan.final_pose)
     assert grasp.success, grasp.reason
     original, ended = planner_module.execute, []
 
@@ -263,3 +264,15 @@ def test_palms_press_as_deep_as_the_weight_needs(name):
         assert depth > planner.config.palm_press and 0.25e-3 < depth / needed < 2e-3  # compliance, m/N
     else:
         assert depth == planner.config.palm_press
+
+
+def test_a_grasp_search_ends_when_its_physics_checks_are_used_up(cd_planner, cd_plan):
+    """A search whose share of physics checks is spent stops at its next kinematically stable
+    grasp (none found after it could be confirmed) and tries no further grasp types, leaving the
+    plan's other candidates to §4.6's fallbacks."""
+    planner = Planner(cd_planner.scene, cd_planner.db, PlannerConfig(search_physics_checks=0))
+    types = [cd_planner.db.grasp_types[name] for name in ("edge_pinch", "lateral_pinch")]
+    result = planner.search_grasp(types, cd_plan.final_pose)
+    assert not result.success and result.reason.startswith("no stable grasp")
+    assert planner.physics_checks_used == 0 and planner.grasps.rejections["physics check budget used up"] == 1
+    assert result.grasp_type == "edge_pinch" and planner.grasp_candidates_used == result.candidates < 600

@@ -53,6 +53,20 @@ def test_targets_lie_in_the_region_nearest_first():
     assert distances == sorted(distances)
 
 
+def test_other_attempts_slide_toward_other_targets():
+    """§4.6's "the same manipulation toward another pose in F": the targets of earlier attempts,
+    and every target within `distinct` of them (3 cm plus 0.1 m per rad), are not offered again."""
+    region = RegionBounds(0.31, 0.33, -0.55, -0.15)
+    start = TablePose(0.75, -0.35, 0.4)
+    config = SlideConfig(targets=6, margin=0.0)
+    first = sample_targets(start, region, config, np.random.default_rng(3))
+    again = sample_targets(start, region, config, np.random.default_rng(3), avoid=[first[0]])
+    assert first[0] not in again and 0 < len(again) < len(first)
+    for t in again:
+        assert math.hypot(t.x - first[0].x, t.y - first[0].y) + 0.1 * abs(t.yaw - first[0].yaw) >= config.distinct
+    assert [t for t in first if t in again] == again  # the same seeded targets, in the same order, minus the avoided
+
+
 def test_interpolation_steps():
     poses = interpolate(TablePose(0.0, 0.0, 0.0), TablePose(0.1, 0.0, 0.2), step=0.01, turn_step=0.05)
     assert len(poses) == 11 and poses[0] == TablePose(0.0, 0.0, 0.0) and poses[-1] == TablePose(0.1, 0.0, 0.2)

@@ -162,6 +162,7 @@ def palm_squeeze(template: GraspTemplate) -> bool:
 
 
 ARMS_CANNOT_LIFT = "cannot lift (IK)"  # a validation's verdict on the arm poses by kinematics alone (`GraspSearch._evaluate`)
+CHECKS_USED_UP = "physics check budget used up"  # a validation that can check no more grasps: the search ends (`GraspSearch.search`)
 
 
 def _distinct(poses: Sequence[Pose]) -> list[Pose]:
@@ -795,8 +796,9 @@ class GraspSearch:
             self._shells[key] = HandShell(self.query, side, opened)
         return self._shells[key]
 
-    def _evaluate(self, template: GraspTemplate, palms: Mapping[str, Pose]) -> tuple[float, tuple[GraspContact, ...], list[HandGrasp]] | None:
-        """The grasp of `template` with the palms at `palms`, rated, or None. With two hands,
+    def _evaluate(self, template: GraspTemplate, palms: Mapping[str, Pose]) -> tuple[float, tuple[GraspContact, ...], list[HandGrasp]] | str | None:
+        """The grasp of `template` with the palms at `palms`, rated, or None (`CHECKS_USED_UP`
+        when the validation can check no more). With two hands,
         when the validation rules out the arm poses by kinematics alone (`ARMS_CANNOT_LIFT`:
         e.g. the elbow of the arm placed last meets the other arm's shoulder as they lift), the
         last arm's next pose is tried, up to `lead_solutions` times."""
@@ -849,6 +851,8 @@ class GraspSearch:
             self.query.set_object(self._object_pose)
             if why is not None:
                 self._reject(why)
+                if why == CHECKS_USED_UP:
+                    return CHECKS_USED_UP
                 if why != ARMS_CANNOT_LIFT:
                     return None
                 tried[template.hands[-1]].append(np.asarray(placed[template.hands[-1]][0][0]))
@@ -881,6 +885,8 @@ class GraspSearch:
                     # the other hand mirrors the lead's palm through the object's vertical plane
                     palms[other] = self._mirror_palm(palm, object_pose, mirror) if i < len(per_hand[other]) else per_hand[other][0]
                 result = self._evaluate(template, palms)
+                if result == CHECKS_USED_UP:  # no grasp found from here on could be confirmed
+                    return GraspResult(False, template.name, (), (), 0.0, tried, f"no stable grasp among {tried} candidates ({CHECKS_USED_UP})", time.perf_counter() - started)
                 if result is not None:
                     eps, contacts, hands = result
                     return GraspResult(True, template.name, tuple(hands), contacts, eps, tried, "", time.perf_counter() - started)

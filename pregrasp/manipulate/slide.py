@@ -47,6 +47,7 @@ class SlideConfig:
     margin_fraction: float = 0.25  # ... or this fraction of the region's width, whichever is more
     slip_allowance: float = 0.03  # m: the first target lies this much deeper in the region along the slide (measured shortfalls 1.4–3.8 cm over 30–40 cm slides)
     edge_clearance: float = 0.003  # m: ... but at least this far inside the region's edges
+    distinct: float = 0.03  # m (+ 0.1 m per rad of yaw): a target this close to an avoided one is the same attempt (slides in physics end 1–3 cm from their target)
 
 
 @dataclass(frozen=True)
@@ -72,10 +73,18 @@ def _pose_matrix(pose: TablePose, centre_z: float) -> Pose:
     return Pose(np.array([pose.x, pose.y, centre_z]), yaw_rotation(pose.yaw))
 
 
-def sample_targets(start: TablePose, region: RegionBounds, config: SlideConfig, rng: np.random.Generator) -> list[TablePose]:
-    """Seeded target poses in the region, nearest first. The region is shrunk on each side by
-    the larger of `margin` and `margin_fraction` of its width (a slide executed in physics ends
-    within ~1–3 cm of its target: pads slip, servos lag), collapsing to its centre line."""
+def _separation(a: TablePose, b: TablePose) -> float:
+    """The targets' order and distinctness measure: metres apart plus 0.1 m per radian of yaw."""
+    return math.hypot(a.x - b.x, a.y - b.y) + 0.1 * abs(a.yaw - b.yaw)
+
+
+def sample_targets(start: TablePose, region: RegionBounds, config: SlideConfig, rng: np.random.Generator,
+                   avoid: Sequence[TablePose] = ()) -> list[TablePose]:
+    """Seeded target poses in the region, nearest first, none within `distinct` of `avoid` (the
+    targets of earlier attempts: §4.6's "the same manipulation toward another pose in F"). The
+    region is shrunk on each side by the larger of `margin` and `margin_fraction` of its width (a
+    slide executed in physics ends within ~1–3 cm of its target: pads slip, servos lag),
+    collapsing to its centre line."""
     mx = max(config.margin, config.margin_fraction * (region.x_max - region.x_min))
     my = max(config.margin, config.margin_fraction * (region.y_max - region.y_min))
     x0, x1 = region.x_min + mx, region.x_max - mx
@@ -97,8 +106,8 @@ def sample_targets(start: TablePose, region: RegionBounds, config: SlideConfig, 
         deeper = near + config.slip_allowance * along / np.linalg.norm(along)
         near = np.clip(deeper, [region.x_min + edge, region.y_min + edge], [region.x_max - edge, region.y_max - edge])
     targets.insert(0, TablePose(float(near[0]), float(near[1]), start.yaw))
-    targets.sort(key=lambda t: math.hypot(t.x - start.x, t.y - start.y) + 0.1 * abs(t.yaw - start.yaw))
-    return targets
+    targets.sort(key=lambda t: _separation(t, start))
+    return [t for t in targets if all(_separation(t, a) >= config.distinct for a in avoid)]
 
 
 def interpolate(start: TablePose, target: TablePose, step: float, turn_step: float) -> list[TablePose]:
@@ -150,19 +159,22 @@ class SlidePlanner:
         return solved
 
     def plan(self, sides: Sequence[str], arm_q: dict[str, np.ndarray], hand_q: dict[str, dict[str, float]], start: TablePose,
-             region: RegionBounds, rng: np.random.Generator) -> SlidePlan:
-        """The first valid slide into `region` (module docstring); the best partial one otherwise."""
+             region: RegionBounds, rng: np.random.Generator, avoid: Sequence[TablePose] = ()) -> SlidePlan:
+        """The first valid slide into `region` toward a target not near `avoid` (module
+        docstring); the best partial one otherwise."""
         self._set_hands(hand_q)
         hold = self._hold(sides, arm_q, start)
         self._push_height = self.contact_height(sides)
         best: SlidePlan | None = None
-        for target in sample_targets(start, region, self.config, rng):
+        for target in sample_targets(start, region, self.config, rng, avoid):
             plan = self._slide(sides, arm_q, hold, start, target)
             if plan.success:
                 return plan
             if best is None or plan.valid_fraction > best.valid_fraction:
                 best = plan
-        assert best is not None
+        if best is None:
+            return SlidePlan(False, start, start, (start,), {s: np.asarray([arm_q[s]]) for s in sides}, 0.0,
+                             "every target in the region was tried before")
         return best
 
     def plan_to(self, sides: Sequence[str], arm_q: dict[str, np.ndarray], hand_q: dict[str, dict[str, float]], start: TablePose,
