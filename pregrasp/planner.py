@@ -11,8 +11,11 @@ Pre-grasp strategy (Fig. 2):
    manipulation toward another pose in F, then another manipulation, then the next worse
    preshape (§4.6);
 4. if no manipulation reaches F, perform the best partial one by Q_m (eq. 8) and restart from
-   step 3 where the object then lies (§4.2);
-5. give up, saying what failed.
+   step 3 where the object then lies (§4.2); then the category's grasp types where it lies;
+5. beyond the paper (§7.2's remedy for a misclassified object): steps 2–4 with the other
+   categories' templates, those whose grasp types fit the object best first (`_categories`),
+   each with `fallback_share` of the plan's count budgets;
+6. give up, saying what failed.
 
 Direct strategy (§6.2): no context and no sliding — the twelve grasp types in a seeded random
 order, each with its own time cap, until one gives a stable, reachable, collision-free grasp.
@@ -31,6 +34,7 @@ leaves the object, not where the kinematic slide put it.
 from __future__ import annotations
 
 import copy
+import math
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
@@ -42,7 +46,7 @@ import numpy as np
 from pregrasp.adapt.database import adaptation_config, category_inputs, object_depth, region_bounds, scene_anchors
 from pregrasp.adapt.preshapes import HAND_FRICTION, AdaptedPreshape, PreshapeAdapter, adapt_preshapes
 from pregrasp.adapt.rating import ManipulationWeights, manipulation_score
-from pregrasp.classify.classifier import classify
+from pregrasp.classify.classifier import Classification, category_evidence, classify
 from pregrasp.grasp.contacts import GRAVITY
 from pregrasp.grasp.search import ARMS_CANNOT_LIFT, GraspResult, GraspSearch, GraspSearchConfig, HandGrasp, template_from_grasp_type
 from pregrasp.knowledge.regions import RegionBounds, resolve_region
@@ -63,7 +67,9 @@ STRATEGIES = ("pregrasp", "direct")
 @dataclass(frozen=True)
 class PlannerConfig:
     # Budgets are counts, so that the same inputs and seed give the same plan on any machine;
-    # the wall-clock limits are safety nets only (a plan cut by them is not repeatable).
+    # the wall-clock limits are safety nets only (a plan cut by them is not repeatable). The
+    # plan's counts (plan_grasp_candidates, physics_checks, physics_slides) are those of the
+    # classified category's templates; each fallback category gets `fallback_share` of them more.
     grasp_candidates: int = 600  # one grasp type's search (the paper's direct planner capped each at 20 s)
     plan_grasp_candidates: int = 1200  # all grasp searches of one plan together (found plans used at most ~500 in the small Table 2 run)
     direct_grasp_types: int = 12  # the direct baseline tries this many grasp types at most
@@ -90,6 +96,17 @@ class PlannerConfig:
     physics_slides: int = 6  # slides executed in physics per plan at most (with `physics_check`)
     slide_corrections: int = 2  # a slide that falls short in physics is aimed past its target by the shortfall this often
     slide_rest_s: float = 2.0  # s a slide played in physics goes on after the retreat, the hand still, so its landing is where the object rests
+    fallback_share: float = 0.5  # each other category tried after the classified one's templates fail gets this share of the count budgets above
+
+
+@dataclass(frozen=True)
+class Budgets:
+    """What a plan may have used, in all, when its current category attempt ends: grasp
+    candidates, physics checks and slides in physics (counts, so that plans are repeatable)."""
+
+    grasp_candidates: int
+    physics_checks: int
+    physics_slides: int
 
 
 Performed = tuple[AdaptedPreshape, SlidePlan, TablePose]
@@ -141,6 +158,8 @@ class Planner:
         self.grasp_candidates_used = 0
         self.physics_checks_used = 0
         self.physics_slides_used = 0
+        cfg = self.config
+        self.caps = Budgets(cfg.plan_grasp_candidates, cfg.physics_checks, cfg.physics_slides)  # raised by `_grant`
         self._physics_verdicts: dict[tuple, str | None] = {}
         self._physics_landings: dict[tuple, ExecutionRecord | str] = {}
         self.grasps.rejections.clear()
@@ -188,19 +207,80 @@ class Planner:
         finally:
             self.timers[key] += time.perf_counter() - t0
 
-    def _category(self) -> ObjectCategory:
+    def _classification(self) -> Classification:
         obj = self.scene.object
-        return self.db.category_for(classify(obj.mesh, obj.mass).category)
+        return classify(obj.mesh, obj.mass)
+
+    def _category(self) -> ObjectCategory:
+        return self.db.category_for(self._classification().category)
+
+    def _categories(self) -> list[ObjectCategory]:
+        """The categories whose templates a plan tries, in order: the classified one (its
+        `TemplateDatabase.category_for`), then the database's others that have a grasp type the
+        robot's hands can make and whose aperture spans the object (`_fits`; with none, every
+        grasp search of that category is empty), by the share of their grasp types that fit
+        (how well the category's final grasps match the object's size), ties by the classifier's
+        evidence (`category_evidence` through the database's assignment)."""
+        classification = self._classification()
+        own = self.db.category_for(classification.category)
+        evidence = category_evidence(classification.probabilities, self.db.assignment)
+        scored = []
+        for k, category in enumerate(self.db.categories.values()):
+            if category.name == own.name:
+                continue
+            types = [self.db.grasp_types[g] for g in dict.fromkeys(g for p in category.preshapes for g in p.grasp_types)]
+            fit = sum(1 for g in types if set(g.hand_names) <= set(self.robot.sides) and self._fits(g)) / len(types) if types else 0.0
+            if fit > 0:
+                scored.append((-fit, -evidence.get(category.name, 0.0), k, category))
+        return [own, *(c for *_, c in sorted(scored, key=lambda item: item[:3]))]
 
     def _regions(self, category: ObjectCategory, pose: TablePose) -> dict[str, RegionBounds]:
         depth = object_depth(self.scene, pose)
         return {m: resolve_region(self.db.regions[self.db.manipulations[m].final_region], self.anchors, depth) for m in category.manipulations}
 
+    def _grant(self, share: float) -> None:
+        """Give the next category attempt `share` of each of the plan's count budgets (grasp
+        candidates, physics checks, slides in physics) on top of what the plan has used."""
+        cfg = self.config
+        self.caps = Budgets(self.grasp_candidates_used + math.ceil(share * cfg.plan_grasp_candidates),
+                            self.physics_checks_used + math.ceil(share * cfg.physics_checks),
+                            self.physics_slides_used + math.ceil(share * cfg.physics_slides))
+
     def _pregrasp(self, pose: TablePose, rng: np.random.Generator, seed: int, started: float) -> Plan:
-        category = self._timed("pregrasp", self._category)
-        regions = self._timed("pregrasp", self._regions, category, pose)
+        """The classified category's templates (`_with_category`); when they give no plan, the
+        other categories' (`_categories`), each with `fallback_share` of the plan's budgets.
+        Beyond the paper (its planner fails there): §7.2's remedy for a misclassified object,
+        "consider hand shapes from similar grasp classes instead of only the selected class",
+        taken to whole templates (preshapes, manipulations, regions, grasp types)."""
+        categories = self._timed("pregrasp", self._categories)
         failures: list[str] = []
-        tried_in_place: set[str] = set()  # grasp types already searched where the object lies
+        tried_in_place: set[str] = set()  # grasp types already searched where the object lies at `pose`
+        for k, category in enumerate(categories):
+            if k > 0:
+                if self._budget_left(started) <= 0:
+                    break
+                self._grant(self.config.fallback_share)
+                self.stats["category_fallback"] = category.name  # the templates the plan comes from, when it succeeds
+            reasons: list[str] = []
+            try:
+                plan = self._with_category(category, pose, rng, seed, started, tried_in_place, reasons)
+            except PlanningFailure as failure:
+                plan = None
+                reasons.append(str(failure))
+            if plan is not None:
+                return plan
+            failures += [f"as {category.name}: {r}" for r in dict.fromkeys(reasons)] if k > 0 else list(dict.fromkeys(reasons))
+        self.stats.pop("category_fallback", None)
+        self.stats["categories_tried"] = len(categories)
+        raise PlanningFailure("; ".join(failures)[:2000] or "no plan")
+
+    def _with_category(self, category: ObjectCategory, pose: TablePose, rng: np.random.Generator, seed: int, started: float,
+                       tried_in_place: set[str], failures: list[str]) -> Plan | None:
+        """The paper's planner with one category's templates (module docstring, steps 2–4), then
+        its grasp types where the object lies: a plan, or None with the reasons in `failures`.
+        `tried_in_place` holds the grasp types already searched at `pose` (searched again there they
+        fail again) and gains this category's."""
+        regions = self._timed("pregrasp", self._regions, category, pose)
         # Fig. 7b: the object already lies in a final region: grasp it where it is.
         for name, bounds in regions.items():
             if bounds.contains(pose.x, pose.y):
@@ -238,7 +318,7 @@ class Planner:
                 tried_preshapes.add(adapted.name)
                 if len(tried_preshapes) > self.config.adaptation_preshapes or self._budget_left(started) <= 0:
                     break
-                if self.grasp_candidates_used >= self.config.plan_grasp_candidates:
+                if self.grasp_candidates_used >= self.caps.grasp_candidates:
                     failures.append(f"budget used up after {self.grasp_candidates_used} grasp candidates")
                     break
                 preshape = category.preshape(adapted.name)
@@ -246,7 +326,7 @@ class Planner:
                     region_name = manipulation.final_region
                     bounds = region_bounds(self.db, region_name, self.scene, current)
                     types = self.db.final_grasp_types(preshape, region_name)
-                    if not any(self._fits(g, current) for g in types):
+                    if not any(self._fits(g) for g in types):
                         failures.append(f"{adapted.name}/{manipulation.name}: no grasp type of G_f fits the object")
                         if detour is None and restart < self.config.restarts:
                             # sliding there cannot end in a grasp, but it can move the object to
@@ -307,21 +387,16 @@ class Planner:
             performed.append((best_partial[2], best_partial[1], reached))
             current = reached
         # Beyond the paper (its planner fails here): no manipulation ended in a grasp — try the
-        # category's grasp types where the object lies, then the database's other grasp types
-        # (§7.2's remedy for a misclassified object: "consider hand shapes from similar grasp
-        # classes instead of only the selected class"); whether one fits comes out of the grasp
+        # category's grasp types where the object lies; whether one fits comes out of the grasp
         # search (a narrow box that would tip when slid may still be graspable in place).
-        own = {g: self.db.grasp_types[g] for p in category.preshapes for g in p.grasp_types}
-        types = {**own, **{name: g for name, g in self.db.grasp_types.items() if name not in own}}
-        if current is not pose:
-            tried_in_place.clear()  # §4.2 slides moved the object: every grasp type is new there
-        untried = [g for name, g in types.items() if name not in tried_in_place]
+        types = {g: self.db.grasp_types[g] for p in category.preshapes for g in p.grasp_types}
+        searched = tried_in_place if current is pose else set()  # §4.2 slides moved the object: every grasp type is new there
+        untried = [g for name, g in types.items() if name not in searched]
+        searched.update(types)
         if untried and self._budget_left(started) > 0:
             grasp = self._grasp(untried, current, started)
             if grasp.success:
                 self.stats["grasped_in_place"] = True
-                if grasp.grasp_type not in own:
-                    self.stats["grasp_type_outside_category"] = True
                 try:
                     return self._build(pose, current, performed, performed[-1][0].name if performed else None, grasp, category,
                                        None, None, "pregrasp", seed, started)
@@ -329,14 +404,14 @@ class Planner:
                     failures.append(f"where it lies, grasp found, but {failure}")
             else:
                 failures.append(f"where it lies: {grasp.reason}")
-        raise PlanningFailure("; ".join(dict.fromkeys(failures))[:2000] or "no plan")
+        return None
 
     def _direct(self, pose: TablePose, rng: np.random.Generator, seed: int, started: float) -> Plan:
         types = list(self.db.grasp_types.values())
         order = rng.permutation(len(types))[: self.config.direct_grasp_types]
         reasons = []
         for i in order:
-            if self._budget_left(started) <= 0 or self.grasp_candidates_used >= self.config.plan_grasp_candidates:
+            if self._budget_left(started) <= 0 or self.grasp_candidates_used >= self.caps.grasp_candidates:
                 reasons.append(f"budget used up after {self.grasp_candidates_used} grasp candidates")
                 break
             grasp = self._grasp([types[i]], pose, started)
@@ -420,7 +495,7 @@ class Planner:
 
     def _play_slides(self, start_pose: TablePose, slides: Sequence[Performed], seed: int) -> ExecutionRecord:
         """The slide phases executed in physics (`_physics_slides`)."""
-        if self.physics_slides_used >= self.config.physics_slides:
+        if self.physics_slides_used >= self.caps.physics_slides:
             raise PlanningFailure("the plan's budget of slides in physics is used up")
         builder = _TrajectoryBuilder(self, seed)
         builder.slide_phases(start_pose, slides)
@@ -503,7 +578,7 @@ class Planner:
                 continue
         return None
 
-    def _fits(self, grasp_type, pose: TablePose) -> bool:
+    def _fits(self, grasp_type) -> bool:
         """Whether the object's extent across the grasp lies in the grasp type's aperture (±20 %).
 
         The extent the hand spans: through the object's thickness when the hand comes from its
@@ -519,7 +594,7 @@ class Planner:
     def _grasp(self, grasp_types: Sequence, pose: TablePose, started: float) -> GraspResult:
         t0 = time.perf_counter()
         last = None
-        fitting = [g for g in grasp_types if self._fits(g, pose)]
+        fitting = [g for g in grasp_types if self._fits(g)]
         self.stats["grasp_types_pruned"] = self.stats.get("grasp_types_pruned", 0) + len(grasp_types) - len(fitting)
         grasp_types = fitting
         if self.scene.object.roll_axis is not None:
@@ -530,7 +605,7 @@ class Planner:
         for grasp_type in grasp_types:
             if not set(grasp_type.hand_names) <= set(self.robot.sides):
                 continue
-            left = self.config.plan_grasp_candidates - self.grasp_candidates_used
+            left = self.caps.grasp_candidates - self.grasp_candidates_used
             if left <= 0:
                 break
             self.query.set_configuration(self.home, pose)
@@ -543,7 +618,7 @@ class Planner:
                 break
         self.timers["grasp"] += time.perf_counter() - t0
         if last is None:
-            why = ("the plan's grasp search budget is used up" if self.grasp_candidates_used >= self.config.plan_grasp_candidates
+            why = ("the plan's grasp search budget is used up" if self.grasp_candidates_used >= self.caps.grasp_candidates
                    else "no grasp type whose aperture fits the object, for the robot's hands")
             return GraspResult(False, "", (), (), 0.0, 0, why, 0.0)
         if not last.success:
@@ -563,7 +638,7 @@ class Planner:
                *((h.side, *np.round(h.arm_q, 4), *np.round(list(h.hand_q.values()), 4)) for h in hands))
         if key in self._physics_verdicts:  # the same grasp again (e.g. after a §4.2 restart)
             return self._physics_verdicts[key]
-        if self.physics_checks_used >= cfg.physics_checks:
+        if self.physics_checks_used >= self.caps.physics_checks:
             return "physics check budget used up"
         builder = _TrajectoryBuilder(self, 0)
         for h in hands:

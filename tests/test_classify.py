@@ -374,3 +374,23 @@ def test_cli_train_classifier(tmp_path, capsys, monkeypatch):
     assert [e["name"] for e in payload["examples"]] == list(examples)
     assert load_weights(out).classes == CLASSES
     assert default_model_path().read_bytes() == shipped
+
+
+def test_category_evidence_follows_the_database_assignment():
+    """P(c) sums the probabilities of the classes the assignment maps to c: the identity keeps
+    them, the §7.2 swap moves each to the swapped category, all-to-one gives it everything."""
+    from pregrasp.classify import category_evidence
+
+    p = {"flat": 0.7, "light_box": 0.2, "heavy_box": 0.06, "cylinder": 0.04}
+    assert category_evidence(p, {c: c for c in p}) == p
+    assert list(category_evidence(p, {c: c for c in p})) == ["flat", "light_box", "heavy_box", "cylinder"]
+    swap = {"flat": "light_box", "light_box": "flat", "heavy_box": "cylinder", "cylinder": "heavy_box"}
+    assert category_evidence(p, swap) == {"light_box": 0.7, "flat": 0.2, "cylinder": 0.06, "heavy_box": 0.04}
+    assert category_evidence(p, {c: "single_class" for c in p}) == {"single_class": pytest.approx(1.0)}
+    assert category_evidence(p, {"flat": "light_box"}) == {"light_box": 0.9, "heavy_box": 0.06, "cylinder": 0.04}
+    for variant in ("categories", "misclassified", "single_class"):
+        db = load_database(variant=variant)
+        cd = load_library_object("cd")
+        evidence = category_evidence(classify(cd.mesh, cd.mass).probabilities, db.assignment)
+        assert next(iter(evidence)) == db.category_for("flat").name  # the classified category first
+        assert set(evidence) <= set(db.categories) and sum(evidence.values()) == pytest.approx(1.0)

@@ -39,6 +39,7 @@ def test_cd_mid_table_plan_passes_the_physics_check():
 def test_cd_mid_table_is_slid_to_the_edge_and_grasped(cd_plan):
     assert cd_plan.success, cd_plan.failure
     assert cd_plan.slid and cd_plan.category == "flat" and cd_plan.manipulation == "slide_to_table_edge"
+    assert "category_fallback" not in cd_plan.stats  # its own category's templates made the plan
     assert cd_plan.epsilon > 0.0
     region = cd_plan.final_region
     assert region["x_min"] <= cd_plan.final_pose.x <= region["x_max"]
@@ -121,22 +122,37 @@ def test_narrow_box_is_slid_by_an_adaptation_low_enough_not_to_tip_it():
     plan = planner.plan(pose, "pregrasp", seed=0)
     assert plan.success, plan.failure
     assert plan.slid and plan.manipulation == "slide_to_right_shoulder" and plan.category == "light_box"
-    assert not plan.stats.get("grasped_in_place")
+    assert not plan.stats.get("grasped_in_place") and "category_fallback" not in plan.stats
 
 
-def test_misclassified_stapler_is_grasped_with_a_grasp_type_outside_its_category():
-    """§7.2: a stapler taken for a flat object (the misclassified database) slides toward the table
-    edge, where no flat grasp type (edge pinches of at most 1.5 cm) fits its 6 cm height; the last
-    fallback goes on from the flat category's grasp types to the database's others."""
+def test_categories_are_ranked_by_the_fit_of_their_grasp_types_then_the_classifier():
+    """The classified category first, then the others whose grasp types span the object, the best
+    fitting share first, ties by the classifier's evidence through the database's assignment."""
+    stapler = scene_for(load_library_object("stapler"))  # 20 x 4 x 6 cm, 0.4 kg: a light box
+    ranked = [c.name for c in Planner(stapler, load_database(variant="misclassified"))._categories()]
+    # flat (taken for it, §7.2), then light box: 3 of its 4 grasp types span 4 cm; cylinder and
+    # heavy box 1 of 3 each, the cylinder first as the classifier gives the heavy box (swapped
+    # to the cylinder's templates) more than the cylinder
+    assert ranked == ["flat", "light_box", "cylinder", "heavy_box"]
+    cd = scene_for(load_library_object("cd"))
+    # no light-box grasp type spans a 1.2 mm disc or fits its 12 cm footprint: not tried at all
+    assert [c.name for c in Planner(cd, load_database())._categories()] == ["flat", "cylinder", "heavy_box"]
+    assert [c.name for c in Planner(cd, load_database(variant="misclassified"))._categories()] == ["light_box", "flat", "cylinder", "heavy_box"]
+    assert [c.name for c in Planner(cd, load_database(variant="single_class"))._categories()] == ["single_class"]
+
+
+def test_misclassified_stapler_falls_back_to_the_templates_of_another_category():
+    """§7.2: a stapler taken for a flat object (the misclassified database): no flat grasp type
+    (edge pinches of at most 1.5 cm) fits its 6 cm height, so the flat templates give no plan; the
+    next category by fit, the light box, slides it toward the right shoulder and grasps it there."""
     db = load_database(variant="misclassified")
     planner = Planner(scene_for(load_library_object("stapler")), db)
     assert planner._category().name == "flat"
-    plan = planner.plan(TablePose(0.682, -0.676, -2.884), "pregrasp", seed=0)
+    plan = planner.plan(TablePose(0.405, 0.036, 0.26), "pregrasp", seed=0)
     assert plan.success, plan.failure
-    flat_types = {g for p in db.categories["flat"].preshapes for g in p.grasp_types}
-    assert plan.grasp_type not in flat_types
-    assert plan.stats.get("grasped_in_place") and plan.stats.get("grasp_type_outside_category")
-    assert plan.epsilon > 0
+    assert plan.category == "light_box" and plan.stats.get("category_fallback") == "light_box"
+    light_box_types = {g for p in db.categories["light_box"].preshapes for g in p.grasp_types}
+    assert plan.grasp_type in light_box_types and plan.epsilon > 0
 
 
 def test_plan_json_round_trip(cd_plan, tmp_path):

@@ -4,7 +4,9 @@ as a JSON-able dict and as Markdown.
 
 Counts: `trials`; `plan_success` (a plan was found, kinematically, as the paper counts);
 `physics_success` (the plan, executed in MuJoCo, slid the object into its region when it slid,
-lifted it and held it); `disturbance_success` (also withstood the 10 x weight pushes). Times:
+lifted it and held it); `disturbance_success` (also withstood the 10 x weight pushes);
+`category_fallback` (plans found with another category's templates than the classified one's,
+the planner's fallback beyond the paper, `plan.stats["category_fallback"]`). Times:
 mean and median per phase (pre-grasp, grasp, trajectory, total) over the trials that ran to an
 end (not those that raised or were stopped), successes and failures alike.
 """
@@ -78,6 +80,7 @@ def summarize(records: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
         "physics_success": sum(physics_confirmed(r) for r in records),
         "disturbance_success": sum(disturbance_confirmed(r) for r in records),
         "slid": sum(1 for r in records if (r.get("plan") or {}).get("slid")),
+        "category_fallback": sum(1 for r in records if plan_found(r) and ((r.get("plan") or {}).get("stats") or {}).get("category_fallback")),
         "failed_runs": statuses,
         "timed_trials": len(timed),
         "mean_s": {p: _mean([r["timings_s"][p] for r in timed]) for p in TIMING_PHASES},
@@ -251,16 +254,17 @@ def report_markdown(report: Mapping[str, Any]) -> str:
         lines += ["Machine: " + ", ".join(f"{k} {v}" for k, v in machine.items()), ""]
     lines += ["## Successes", "",
               "Plans found (kinematic, as the paper counts), confirmed in physics (slid into the region, lifted and held), "
-              "and also withstanding the 10 × weight pushes; the paper's count beside ours (its rows are out of 36).", "",
-              "| category | objects | planner | database | trials | plans found | physics-confirmed | + pushes | errors | paper |",
-              "|---|---|---|---|---|---|---|---|---|---|"]
+              "and also withstanding the 10 × weight pushes; the paper's count beside ours (its rows are out of 36). "
+              "Other category: plans found with another category's templates than the classified one's (a fallback beyond the paper).", "",
+              "| category | objects | planner | database | trials | plans found | physics-confirmed | + pushes | other category | errors | paper |",
+              "|---|---|---|---|---|---|---|---|---|---|---|"]
     for row in report["rows"]:
         failed = sum(row["failed_runs"].values())
         lines.append(f"| {row['label']}{' → ' + row['assigned_category'] if row.get('assigned_category') else ''} | "
                      f"{', '.join(row['objects'])} | {STRATEGY_NAMES[row['strategy']]} | {row['variant']}"
                      f"{' (reference)' if row['reference'] else ''} | {row['trials']} | {_count(row['plan_success'], row['trials'])} | "
                      f"{_count(row['physics_success'], row['trials'])} | {_count(row['disturbance_success'], row['trials'])} | "
-                     f"{failed} | {_paper_count(row['paper'])} |")
+                     f"{row.get('category_fallback', 0)} | {failed} | {_paper_count(row['paper'])} |")
     lines += ["", "## Planning times (s)", "",
               "Mean (median) per phase over the trials that ran to an end; the paper's means beside (it prints no total: "
               "the sum of its phases).", "",

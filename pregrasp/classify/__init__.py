@@ -10,6 +10,7 @@ from typing import Any
 
 _EXPORTS = {
     "Classification": "pregrasp.classify.classifier",
+    "category_evidence": "pregrasp.classify.classifier",
     "classify": "pregrasp.classify.classifier",
     "classify_features": "pregrasp.classify.classifier",
     "shipped_weights": "pregrasp.classify.classifier",

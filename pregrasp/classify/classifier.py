@@ -63,6 +63,18 @@ def classify_features(features: ObjectFeatures, weights: ClassifierWeights | Non
     )
 
 
+def category_evidence(probabilities: Mapping[str, float], assignment: Mapping[str, str]) -> dict[str, float]:
+    """The classifier's evidence for each database category: P(c) = Σ_{k : a(k) = c} p_k, the
+    probabilities of the classes k that the database's assignment a (`TemplateDatabase.assignment`:
+    the identity, the §7.2 swap, or all classes to one) maps to c; a class it does not name maps to
+    itself. Ordered most probable first (ties in the order of `probabilities`)."""
+    evidence: dict[str, float] = {}
+    for name, p in probabilities.items():
+        category = assignment.get(name, name)
+        evidence[category] = evidence.get(category, 0.0) + float(p)
+    return dict(sorted(evidence.items(), key=lambda kv: -kv[1]))
+
+
 def classify(
     mesh: trimesh.Trimesh,
     mass: float,
