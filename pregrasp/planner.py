@@ -14,7 +14,7 @@ Pre-grasp strategy (Fig. 2):
    step 3 where the object then lies (§4.2); then the category's grasp types where it lies;
 5. beyond the paper (§7.2's remedy for a misclassified object): steps 2–4 with the other
    categories' templates, those whose grasp types fit the object best first (`_categories`),
-   each with `fallback_share` of the plan's count budgets;
+   each with its share of the plan's count budgets (`fallback_shares`);
 6. give up, saying what failed.
 
 Direct strategy (§6.2): no context and no sliding — the twelve grasp types in a seeded random
@@ -69,7 +69,7 @@ class PlannerConfig:
     # Budgets are counts, so that the same inputs and seed give the same plan on any machine;
     # the wall-clock limits are safety nets only (a plan cut by them is not repeatable). The
     # plan's counts (plan_grasp_candidates, physics_checks, physics_slides) are those of the
-    # classified category's templates; each fallback category gets `fallback_share` of them more.
+    # classified category's templates; each fallback category gets its `fallback_shares` of them more.
     grasp_candidates: int = 600  # one grasp type's search (the paper's direct planner capped each at 20 s)
     plan_grasp_candidates: int = 1200  # all grasp searches of one plan together (found plans used at most ~500 in the small Table 2 run)
     direct_grasp_types: int = 12  # the direct baseline tries this many grasp types at most
@@ -96,7 +96,11 @@ class PlannerConfig:
     physics_slides: int = 6  # slides executed in physics per plan at most (with `physics_check`)
     slide_corrections: int = 2  # a slide that falls short in physics is aimed past its target by the shortfall this often
     slide_rest_s: float = 2.0  # s a slide played in physics goes on after the retreat, the hand still, so its landing is where the object rests
-    fallback_share: float = 0.5  # each other category tried after the classified one's templates fail gets this share of the count budgets above
+    # the other categories tried after the classified one's templates fail, best fitting first
+    # (`Planner._categories`): each gets its share of the count budgets above, the first a whole
+    # plan's (found plans of a ruler used 7 physics checks, of a CD 3), the others half; no more
+    # categories than shares
+    fallback_shares: tuple[float, ...] = (1.0, 0.5, 0.5)
 
 
 @dataclass(frozen=True)
@@ -248,31 +252,35 @@ class Planner:
 
     def _pregrasp(self, pose: TablePose, rng: np.random.Generator, seed: int, started: float) -> Plan:
         """The classified category's templates (`_with_category`); when they give no plan, the
-        other categories' (`_categories`), each with `fallback_share` of the plan's budgets.
+        other categories' (`_categories`), each with its `fallback_shares` of the plan's budgets.
         Beyond the paper (its planner fails there): §7.2's remedy for a misclassified object,
         "consider hand shapes from similar grasp classes instead of only the selected class",
         taken to whole templates (preshapes, manipulations, regions, grasp types)."""
-        categories = self._timed("pregrasp", self._categories)
+        categories = self._timed("pregrasp", self._categories)[: 1 + len(self.config.fallback_shares)]
         failures: list[str] = []
         tried_in_place: set[str] = set()  # grasp types already searched where the object lies at `pose`
         for k, category in enumerate(categories):
             if k > 0:
                 if self._budget_left(started) <= 0:
                     break
-                self._grant(self.config.fallback_share)
+                self._grant(self.config.fallback_shares[k - 1])
                 self.stats["category_fallback"] = category.name  # the templates the plan comes from, when it succeeds
             reasons: list[str] = []
+            # each category draws from the plan's seed afresh: its attempt is the plan it would
+            # give as the classified category, budgets allowing, whatever the ones before it drew
+            attempt_rng = rng if k == 0 else np.random.default_rng(seed)
             try:
-                plan = self._with_category(category, pose, rng, seed, started, tried_in_place, reasons)
+                plan = self._with_category(category, pose, attempt_rng, seed, started, tried_in_place, reasons)
             except PlanningFailure as failure:
                 plan = None
                 reasons.append(str(failure))
             if plan is not None:
                 return plan
-            failures += [f"as {category.name}: {r}" for r in dict.fromkeys(reasons)] if k > 0 else list(dict.fromkeys(reasons))
+            text = "; ".join(dict.fromkeys(reasons))[: 2000 // len(categories)]  # each category's reasons get their part of the message
+            failures.append(f"as {category.name}: {text}" if k > 0 else text)
         self.stats.pop("category_fallback", None)
         self.stats["categories_tried"] = len(categories)
-        raise PlanningFailure("; ".join(failures)[:2000] or "no plan")
+        raise PlanningFailure("; ".join(f for f in failures if f) or "no plan")
 
     def _with_category(self, category: ObjectCategory, pose: TablePose, rng: np.random.Generator, seed: int, started: float,
                        tried_in_place: set[str], failures: list[str]) -> Plan | None:

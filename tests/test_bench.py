@@ -400,3 +400,21 @@ def test_ray_missing_is_a_clear_error(monkeypatch):
     monkeypatch.setitem(sys.modules, "ray", None)  # as if Ray were not installed
     with pytest.raises(RayUnavailableError, match=r"pip install 'pregrasp\[ray\]'"):
         import_ray()
+
+
+def test_report_counts_plans_made_with_another_categorys_templates():
+    """`category_fallback`: found plans whose stats name a fallback category; failed plans and
+    plans of the classified category do not count; the Markdown shows the count per row."""
+    from pregrasp.bench.report import report_markdown, summarize
+
+    specs = bench_fakes.fake_specs(4, "cd")
+    records = [bench_fakes.fake_record(s) for s in specs]
+    records = [{**r, "variant": "misclassified", "plan": {**r["plan"], "stats": {"category_fallback": "flat"}}} for r in records]
+    found = sum(1 for r in records if r["plan"]["success"])
+    assert 0 < found < len(records) and summarize(records)["category_fallback"] == found
+    records[0]["plan"]["stats"] = {}
+    assert summarize(records)["category_fallback"] == found - records[0]["plan"]["success"]
+    report = build_report(TABLE_SPECS[5].without_reference(), records, objects=["cd"], poses=4, seed=0)
+    row = next(r for r in report["rows"] if r["category"] == "total" and r["strategy"] == "pregrasp")
+    assert row["category_fallback"] == summarize(records)["category_fallback"]
+    assert "| other category |" in report_markdown(report)

@@ -387,7 +387,7 @@ def test_category_evidence_follows_the_database_assignment():
     swap = {"flat": "light_box", "light_box": "flat", "heavy_box": "cylinder", "cylinder": "heavy_box"}
     assert category_evidence(p, swap) == {"light_box": 0.7, "flat": 0.2, "cylinder": 0.06, "heavy_box": 0.04}
     assert category_evidence(p, {c: "single_class" for c in p}) == {"single_class": pytest.approx(1.0)}
-    assert category_evidence(p, {"flat": "light_box"}) == {"light_box": 0.9, "heavy_box": 0.06, "cylinder": 0.04}
+    assert category_evidence(p, {"flat": "light_box"}) == pytest.approx({"light_box": 0.9, "heavy_box": 0.06, "cylinder": 0.04})
     for variant in ("categories", "misclassified", "single_class"):
         db = load_database(variant=variant)
         cd = load_library_object("cd")
