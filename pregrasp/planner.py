@@ -52,7 +52,7 @@ from pregrasp.motion.plan import plan_motion
 from pregrasp.motion.timing import acceleration_limits, time_parametrize, velocity_limits
 from pregrasp.motion.trajectory import JointTrajectory
 from pregrasp.plan import Plan, PlanPhase
-from pregrasp.sim.execute import ExecutionRecord, Phase, PhaseRecord, execute
+from pregrasp.sim.execute import ExecutionRecord, Phase, PhaseRecord, StateCache, execute
 from pregrasp.sim.judge import LIFT_MIN_M, Rectangle, judge
 from pregrasp.world.kinematics import FingerChain, Pose, SceneQuery, arm_ik, arm_servo_limits, finger_chains
 from pregrasp.world.scene import Scene, TablePose, table_pose_of, yaw_rotation
@@ -131,6 +131,7 @@ class Planner:
         self.servo_gains = _servo_gains(scene, self.robot)
         self.home = scene.home_configuration()
         self._names = list(scene.joint_names)
+        self._physics_states = StateCache()  # the slides' states in physics, per plan (`_play_slides`)
         self._reset(self.home)
 
     def _reset(self, start: np.ndarray) -> None:
@@ -143,6 +144,7 @@ class Planner:
         self.physics_slides_used = 0
         self._physics_verdicts: dict[tuple, str | None] = {}
         self._physics_landings: dict[tuple, ExecutionRecord | str] = {}
+        self._physics_states.clear()
         self.grasps.rejections.clear()
 
     # ------------------------------------------------------------------------------------------
@@ -435,7 +437,8 @@ class Planner:
             initial.update(zip(p.trajectory.joint_names, map(float, p.trajectory.end)))
         phases = [Phase(p.name, p.kind, p.trajectory) for p in builder.phases[builder.first_contact_phase:]]
         return self._timed("pregrasp", execute, self.scene, phases, np.array([initial[n] for n in self._names]), start_pose,
-                           hold_s=self.config.slide_rest_s, disturbance=None)
+                           hold_s=self.config.slide_rest_s, disturbance=None,
+                           cache=self._physics_states)  # a slide aimed anew begins with the same approach and press
 
     def _landed(self, start_pose: TablePose, performed: Sequence[Performed], adapted: AdaptedPreshape, current: TablePose,
                 slide: SlidePlan, grasp: GraspResult, types: Sequence, bounds: RegionBounds, seed: int,

@@ -250,3 +250,25 @@ def test_slow_large_motions_pass_and_the_window_check_is_exact():
     steps = _phase([joint], np.linspace(0.0, 0.25, 11)[:, None], times=times).trajectory
     change, column, _ = max_window_change(steps)
     assert change == pytest.approx(0.25) and column == 0
+
+
+def test_an_execution_resumed_from_the_state_cache_is_the_same_bit_for_bit():
+    """`StateCache`: a second execution that begins with the same settle and phases resumes
+    after them; its record equals a fresh one's, and one that differs from the start is not resumed."""
+    from pregrasp.sim.execute import StateCache
+
+    scene = sim_fixtures.stapler_scene()
+    plan = sim_fixtures.air_plan()
+    cache = StateCache()
+    fresh = execute(scene, plan.phases, plan.initial_q, plan.object_pose, hold_s=0.3, disturbance=None)
+    first = execute(scene, plan.phases[:-1], plan.initial_q, plan.object_pose, hold_s=0.3, disturbance=None, cache=cache)
+    assert cache.hits == 0
+    again = execute(scene, plan.phases, plan.initial_q, plan.object_pose, hold_s=0.3, disturbance=None, cache=cache)
+    assert cache.hits == 1
+    for a, b in zip((fresh.settle, *fresh.phases, fresh.hold), (again.settle, *again.phases, again.hold)):
+        assert a.name == b.name
+        assert np.array_equal(a.object_pose, b.object_pose) and np.array_equal(a.palm_pose, b.palm_pose)
+        assert np.array_equal(a.normal_force, b.normal_force) and np.array_equal(a.hand_contacts, b.hand_contacts)
+    assert first.phases[0].object_pose is again.phases[0].object_pose  # resumed, not simulated
+    execute(scene, plan.phases, plan.initial_q, plan.object_pose, settle_s=0.2, hold_s=0.3, disturbance=None, cache=cache)
+    assert cache.hits == 1  # another settle: nothing to resume

@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import copy
 import difflib
+import hashlib
 import math
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -482,6 +483,51 @@ def _make_runner(scene: Scene, model: mujoco.MjModel, initial_q: np.ndarray, obj
     return runner
 
 
+class StateCache:
+    """The simulation states of earlier executions after their settle and after each phase, so
+    that a later execution that begins the same way resumes there instead of simulating it again
+    (the planner plays a slide, then the same slide aimed elsewhere: the same approach and press
+    first). MuJoCo is deterministic: the state after the settle and phases 1..k depends only on
+    the model, the start (robot, object, settle time) and those phases, which the key digests; a
+    resumed execution's record is the same bit for bit. Holds the `size` latest states
+    (an `MjData` copy is ~0.7 MB)."""
+
+    def __init__(self, size: int = 32):
+        self.size = size
+        self.hits = 0
+        self._states: dict[bytes, tuple[mujoco.MjModel, mujoco.MjData, np.ndarray, tuple[PhaseRecord, ...]]] = {}
+
+    def clear(self) -> None:
+        self._states.clear()
+        self.hits = 0
+
+    def get(self, key: bytes, model: mujoco.MjModel):
+        hit = self._states.get(key)
+        return hit if hit is not None and hit[0] is model else None
+
+    def put(self, key: bytes, model: mujoco.MjModel, runner: _Runner, records: Sequence[PhaseRecord]) -> None:
+        if len(self._states) >= self.size:
+            self._states.pop(next(iter(self._states)))
+        self._states[key] = (model, copy.copy(runner.data), runner.command.copy(), tuple(records))
+
+
+def _state_keys(initial_q: np.ndarray, object_qpos: np.ndarray, settle_s: float, compiled: Sequence[_Compiled]) -> list[bytes]:
+    """Digests of the start and of each prefix of the phases: key k names the state after the
+    settle and the first k phases."""
+    h = hashlib.sha256()
+    h.update(np.asarray(initial_q, dtype=float).tobytes())
+    h.update(np.asarray(object_qpos, dtype=float).tobytes())
+    h.update(repr(float(settle_s)).encode())
+    keys = [h.digest()]
+    for c in compiled:
+        t = c.phase.trajectory
+        h.update(repr((c.phase.name, c.phase.kind, c.side, tuple(t.joint_names))).encode())
+        h.update(np.asarray(t.times, dtype=float).tobytes())
+        h.update(np.asarray(t.positions, dtype=float).tobytes())
+        keys.append(h.digest())
+    return keys
+
+
 def _rotation_angle(q0: np.ndarray, q1: np.ndarray) -> float:
     """Angle (rad) of the rotation taking unit quaternion q0 to q1."""
     dot = abs(float(np.dot(q0, q1)))
@@ -534,12 +580,16 @@ def execute(
     observer: Observer | None = None,
     replan: Replanner | None = None,
     stop: Stop | None = None,
+    cache: StateCache | None = None,
 ) -> ExecutionRecord:
     """Execute `phases` open-loop from `initial_q` (all scene joints, `scene.joint_names` order)
     with the object at `object_pose`; see the module docstring. `disturbance=None` skips the
     push test; `observer` sees every recorded sample (not the pushes); `replan` may replace the
     rest of the plan after any phase (closed loop; its phases are validated the same way from
-    the current command); `stop` may end the execution after any phase (`Stop`). Raises `PlanError` for a plan that cannot run, before stepping anything."""
+    the current command); `stop` may end the execution after any phase (`Stop`); `cache`
+    resumes from the state after the longest prefix of settle and phases it holds, and keeps the
+    new states (`StateCache`; ignored with an `observer` or a `replan`). Raises `PlanError` for a
+    plan that cannot run, before stepping anything."""
     if scene.object is None or scene.object_qpos is None:
         raise PlanError("the scene has no object to act on")
     compiled = validate_plan(scene, phases, initial_q)
@@ -560,12 +610,31 @@ def execute(
     dt = model.opt.timestep
     runner = _make_runner(scene, model, np.asarray(initial_q, dtype=float), object_qpos, observer)
     first_side = compiled[0].side
-    settle = runner.run("settle", "settle", first_side, round(settle_s / dt))
-    records = []
+    records: list[PhaseRecord] = []
     stopped_after: str | None = None
     queue = list(compiled)
     k = 0
-    while k < len(queue):
+    keys = _state_keys(initial_q, object_qpos, settle_s, compiled) if cache is not None and observer is None and replan is None else []
+    resumed = None  # the settle and the first k phases as an earlier execution simulated them
+    for j, key in enumerate(keys):
+        hit = cache.get(key, model)
+        if hit is None:
+            break
+        resumed = (j, hit)
+        if j and stop is not None and stop(hit[3][-1], hit[3][0].object_final):  # once per phase, in order, as below
+            stopped_after, hold_s, disturbance = hit[3][-1].name, 0.0, None
+            queue = queue[:j]
+            break
+    if resumed is None:
+        settle = runner.run("settle", "settle", first_side, round(settle_s / dt))
+        if keys:
+            cache.put(keys[0], model, runner, (settle,))
+    else:
+        k, (_, data, command, (settle, *done)) = resumed
+        runner.data, runner.command = copy.copy(data), command.copy()
+        records = list(done)
+        cache.hits += 1
+    while k < len(queue) and stopped_after is None:
         item = queue[k]
         k += 1
         traj = item.phase.trajectory
@@ -578,6 +647,8 @@ def execute(
             runner.command[item.columns] = traj.positions[-1]
             runner.apply_command()
         records.append(runner.run(item.phase.name, item.phase.kind, item.side, steps, targets, item.columns))
+        if keys:
+            cache.put(keys[k], model, runner, (settle, *records))
         if stop is not None and stop(records[-1], settle.object_final):
             queue, stopped_after = queue[:k], item.phase.name
             hold_s = 0.0

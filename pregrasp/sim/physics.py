@@ -41,6 +41,20 @@ dragged 15 cm by four pads pressing ~2.3 N in all, a CD (1.2 mm, 16 g) likewise,
 * Newton solver, 100 iterations, tolerance 1e-8: converged contact forces each step. The
   no-slip pass (`noslip_iterations`) took 1.5 mm off the card's slip at twice the cost; off.
 
+What a step costs (MuJoCo's timers, CPU time, a stapler plan: a one-handed slide and grasp).
+`mj_step` takes 70 µs with the hand in the air and 100–170 µs with it pressing or holding;
+Python (commands, samples) adds 8 %. Collision 22–35 µs (the broad phase 10; the narrow phase
+12–16, mostly the arms' mesh pairs link0–link1, link5–link7 and an arm–torso pair, tested every
+step and never touching); constraints 16–71 µs; velocities 11; kinematics 8. The constraint
+rows: 48 dry-friction rows of the hands' joints (the Shadow Hand's frictionloss) always, 11–17
+joint limits, 1–4 tendon limits and the contacts. Newton uses 1–6 iterations per step on
+average (at most 13 of the 100 allowed): tolerance 1e-6 or 1e-7 instead of 1e-8 costs the same
+within noise (0.98–1.04×) and moves the object up to 3 mm; the dense Jacobian is 1.3× slower.
+Letting the idle arm and hand of a one-handed plan sleep (MuJoCo's sleeping trees) saved 14–19 %,
+but it changes the acting side's round-off (1e-8 m at first contact, 0.3–3 mm by the lift):
+in the planner's own physics that moved a landing enough to flip one closed-loop verdict out of
+eight (a cookie tin lifted 11.6 cm before, 7.0 cm after), so nothing sleeps.
+
 What the settings cannot fix (measured, reported to the owners of `pregrasp.world`):
 
 * The wrist servos (kp 5 N m/rad, from the Shadow Hand model) sag ~0.08 rad under the
