@@ -167,3 +167,16 @@ def test_two_palms_in_front_of_the_body_take_the_lead_arm_pose_that_leaves_the_o
     right = next(h for h in grasp.hands if h.side == "right")
     back = right.palm_pose.rot[:, 1] * (config.clearance + 0.01)  # from the book toward the right hand
     assert not planner._approach_free(grasp.hands, TablePose(pose.x + back[0], pose.y + back[1], pose.yaw))
+
+
+def test_a_two_handed_search_with_no_palm_pose_for_one_hand_fails_without_error(db, monkeypatch):
+    """When one hand has no candidate palm pose (here the left hand's list is emptied), the
+    template has no grasp: the search reports none found instead of indexing an empty list."""
+    scene = scene_for(load_library_object("dictionary"))
+    search = GraspSearch(SceneQuery(scene))
+    template = template_from_grasp_type(db.grasp_types["two_handed_side_grasp"])
+    original = search.candidates
+    monkeypatch.setattr(search, "candidates", lambda side, *args: [] if side == "left" else original(side, *args))
+    search.query.set_configuration(scene.home_configuration(), BOOK_STRAIGHT)
+    result = search.search(template, BOOK_STRAIGHT)
+    assert not result.success and result.candidates == 0 and result.reason.startswith("no stable grasp")

@@ -873,6 +873,8 @@ class GraspSearch:
         mirror = self._side_normals(template.approach[lead], object_pose)[0]  # the lead's side: what the hands are mirrored across
         for density in range(1, self.config.refinements + 2):
             per_hand = {side: self.candidates(side, template, object_pose, density) for side in template.hands}
+            if not all(per_hand.values()):
+                continue  # a hand without a palm pose at this density: no grasp of the template
             for i, palm in enumerate(per_hand[lead]):
                 if tried >= limit:
                     return GraspResult(False, template.name, (), (), 0.0, tried, f"no stable grasp among {tried} candidates (candidate limit)", time.perf_counter() - started)
