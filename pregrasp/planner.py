@@ -11,7 +11,8 @@ Pre-grasp strategy (Fig. 2):
    manipulation toward another pose in F, then another manipulation, then the next worse
    preshape (§4.6);
 4. if no manipulation reaches F, perform the best partial one by Q_m (eq. 8) and restart from
-   step 3 where the object then lies (§4.2); then the category's grasp types where it lies;
+   step 3 where the object then lies (§4.2); then the category's grasp types where it lies,
+   and the database's others;
 5. beyond the paper (§7.2's remedy for a misclassified object): steps 2–4 with the other
    categories' templates, those whose grasp types fit the object best first (`_categories`),
    each with its share of the plan's count budgets (`fallback_shares`);
@@ -405,9 +406,12 @@ class Planner:
             performed.append((best_partial[2], best_partial[1], reached))
             current = reached
         # Beyond the paper (its planner fails here): no manipulation ended in a grasp — try the
-        # category's grasp types where the object lies; whether one fits comes out of the grasp
-        # search (a narrow box that would tip when slid may still be graspable in place).
-        types = {g: self.db.grasp_types[g] for p in category.preshapes for g in p.grasp_types}
+        # category's grasp types where the object lies, then the database's others (§7.2's
+        # "hand shapes from similar grasp classes": where a §4.2 slide left a jug, a box's
+        # two-handed side grasp held it); whether one fits comes out of the grasp search (a
+        # narrow box that would tip when slid may still be graspable in place).
+        own = {g: self.db.grasp_types[g] for p in category.preshapes for g in p.grasp_types}
+        types = {**own, **{name: g for name, g in self.db.grasp_types.items() if name not in own}}
         searched = tried_in_place if current is pose else set()  # §4.2 slides moved the object: every grasp type is new there
         untried = [g for name, g in types.items() if name not in searched]
         searched.update(types)
@@ -415,6 +419,8 @@ class Planner:
             grasp = self._grasp(untried, current, started, share=False)  # the last search: the plan's whole rest
             if grasp.success:
                 self.stats["grasped_in_place"] = True
+                if grasp.grasp_type not in own:
+                    self.stats["grasp_type_outside_category"] = True
                 try:
                     return self._build(pose, current, performed, performed[-1][0].name if performed else None, grasp, category,
                                        None, None, "pregrasp", seed, started)

@@ -142,18 +142,33 @@ def test_categories_are_ranked_by_the_fit_of_their_grasp_types_then_the_classifi
     assert [c.name for c in Planner(cd, load_database(variant="single_class"))._categories()] == ["single_class"]
 
 
-def test_misclassified_stapler_falls_back_to_the_templates_of_another_category():
+def test_misclassified_stapler_is_grasped_in_place_with_a_grasp_type_of_another_category():
     """§7.2: a stapler taken for a flat object (the misclassified database): no flat grasp type
-    (edge pinches of at most 1.5 cm) fits its 6 cm height, so the flat templates give no plan; the
-    next category by fit, the light box, slides it toward the right shoulder and grasps it there."""
+    (edge pinches of at most 1.5 cm) fits its 6 cm height, so no flat manipulation ends in a
+    grasp; where it lies, after its own category's grasp types, the database's others are
+    searched, and a light box's grasp holds it (step 5, before any other category's templates)."""
     db = load_database(variant="misclassified")
     planner = Planner(scene_for(load_library_object("stapler")), db)
     assert planner._category().name == "flat"
     plan = planner.plan(TablePose(0.405, 0.036, 0.26), "pregrasp", seed=0)
     assert plan.success, plan.failure
-    assert plan.category == "light_box" and plan.stats.get("category_fallback") == "light_box"
-    light_box_types = {g for p in db.categories["light_box"].preshapes for g in p.grasp_types}
-    assert plan.grasp_type in light_box_types and plan.epsilon > 0
+    assert plan.category == "flat" and "category_fallback" not in plan.stats
+    assert plan.stats.get("grasped_in_place") and plan.stats.get("grasp_type_outside_category")
+    flat_types = {g for p in db.categories["flat"].preshapes for g in p.grasp_types}
+    assert plan.grasp_type not in flat_types and plan.epsilon > 0
+
+
+def test_misclassified_cd_falls_back_to_the_templates_of_another_category():
+    """§7.2: a CD mid-table taken for a light box: no light-box template gives a plan (no grasp
+    type spans a 1.2 mm disc lying flat, and none grasps it in place); the next category by fit,
+    the flat objects', slides it to the table edge and pinches it there."""
+    db = load_database(variant="misclassified")
+    planner = Planner(scene_for(load_library_object("cd")), db)
+    assert planner._category().name == "light_box"
+    plan = planner.plan(CD_MID_TABLE, "pregrasp", seed=0)
+    assert plan.success, plan.failure
+    assert plan.category == "flat" and plan.stats.get("category_fallback") == "flat" and plan.slid
+    assert plan.grasp_type in {g for p in db.categories["flat"].preshapes for g in p.grasp_types}
 
 
 def test_plan_json_round_trip(cd_plan, tmp_path):
