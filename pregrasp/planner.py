@@ -414,7 +414,9 @@ class Planner:
         types = {**own, **{name: g for name, g in self.db.grasp_types.items() if name not in own}}
         searched = tried_in_place if current is pose else set()  # §4.2 slides moved the object: every grasp type is new there
         untried = [g for name, g in types.items() if name not in searched]
-        searched.update(types)
+        # the others are extras on this category's budget, which may end before they are reached:
+        # their own categories' attempts search them again with theirs
+        searched.update(own)
         if untried and self._budget_left(started) > 0:
             grasp = self._grasp(untried, current, started, share=False)  # the last search: the plan's whole rest
             if grasp.success:
