@@ -36,9 +36,12 @@ from pregrasp.world.objects import library_spec, load_library_object
 from pregrasp.world.scene import scene_for
 
 ROOT = Path(__file__).resolve().parents[1]
-OBJECTS = "food_container,stapler"  # the two fastest to plan and simulate
+OBJECTS = "food_container,stapler"  # two fast to plan and simulate (their far-right pose 0 the slowest: 30-80 s)
 POSES = 3
-SMALL = ["bench", "--table", "2", "--objects", OBJECTS, "--poses", str(POSES), "--workers", "2"]
+# a wall-clock safety net no plan of the small run reaches even on a loaded machine: its plans end
+# by their count budgets, so that two runs (local, Ray) give the same lines (a failing food
+# container plan with the category fallback took 40-80 s, near the default 120 s under load)
+SMALL = ["bench", "--table", "2", "--objects", OBJECTS, "--poses", str(POSES), "--workers", "2", "--budget", "600"]
 TIME_FIELDS = ("mean_s", "median_s", "physics_mean_s")
 
 
