@@ -242,7 +242,7 @@ class Planner:
             if category.name == own.name:
                 continue
             types = [self.db.grasp_types[g] for g in dict.fromkeys(g for p in category.preshapes for g in p.grasp_types)]
-            fit = sum(1 for g in types if set(g.hand_names) <= set(self.robot.sides) and self._fits(g)) / len(types) if types else 0.0
+            fit = sum(1 for g in types if self._has_hands_for(g) and self._fits(g)) / len(types) if types else 0.0
             if fit > 0:
                 scored.append((-fit, -evidence.get(category.name, 0.0), k, category))
         return [own, *(c for *_, c in sorted(scored, key=lambda item: item[:3]))]
@@ -605,6 +605,10 @@ class Planner:
                 continue
         return None
 
+    def _has_hands_for(self, grasp_type) -> bool:
+        """Whether the robot has every hand the grasp type uses."""
+        return set(grasp_type.hand_names) <= set(self.robot.sides)
+
     def _fits(self, grasp_type) -> bool:
         """Whether the object's extent across the grasp lies in the grasp type's aperture (±20 %).
 
@@ -622,16 +626,16 @@ class Planner:
         """The first stable grasp of `grasp_types` (in order) at `pose`. With `share` the search
         uses at most `grasp_candidates` candidates over all its types and `search_physics_checks`
         physics checks, else whatever the plan's current caps leave."""
-        t0 = time.perf_counter()
         search_left = self.config.grasp_candidates if share else self.caps.grasp_candidates
         if share:
             self._check_limit = min(self.caps.physics_checks, self.physics_checks_used + self.config.search_physics_checks)
         try:
-            return self._search(grasp_types, pose, search_left, t0)
+            return self._timed("grasp", self._search_types, grasp_types, pose, search_left)
         finally:
             self._check_limit = None
 
-    def _search(self, grasp_types: Sequence, pose: TablePose, search_left: int, t0: float) -> GraspResult:
+    def _search_types(self, grasp_types: Sequence, pose: TablePose, search_left: int) -> GraspResult:
+        """`_grasp`'s search, the grasp types in turn, with at most `search_left` candidates."""
         last = None
         fitting = [g for g in grasp_types if self._fits(g)]
         self.stats["grasp_types_pruned"] = self.stats.get("grasp_types_pruned", 0) + len(grasp_types) - len(fitting)
@@ -642,7 +646,7 @@ class Planner:
             # rests the palm on it and curls the fingers under it: those first
             grasp_types = sorted(grasp_types, key=lambda g: g.palm_hold is None)
         for grasp_type in grasp_types:
-            if not set(grasp_type.hand_names) <= set(self.robot.sides):
+            if not self._has_hands_for(grasp_type):
                 continue
             left = min(self.caps.grasp_candidates - self.grasp_candidates_used, search_left)
             if left <= 0:
@@ -656,7 +660,6 @@ class Planner:
             last = result
             if result.success or result.reason.endswith(f"({CHECKS_USED_UP})"):
                 break
-        self.timers["grasp"] += time.perf_counter() - t0
         if last is None:
             why = ("the plan's grasp search budget is used up" if self.grasp_candidates_used >= self.caps.grasp_candidates
                    else "no grasp type whose aperture fits the object, for the robot's hands")
@@ -673,7 +676,6 @@ class Planner:
         `grasp_tail`, the whole lift) and a hold of `physics_hold_s`. Fails when the object rose less than `physics_rise` of it
         (the kinematic test assumes rigid contacts at the planned points; in physics the pads
         squeeze, roll and slip). Returns the reason it failed, or None."""
-        cfg = self.config
         key = (round(object_pose.x, 4), round(object_pose.y, 4), round(object_pose.yaw, 4),
                *((h.side, *np.round(h.arm_q, 4), *np.round(list(h.hand_q.values()), 4)) for h in hands))
         if key in self._physics_verdicts:  # the same grasp again (e.g. after a §4.2 restart)
