@@ -27,8 +27,9 @@ phase is a joint trajectory of the acting arm(s) and hand(s) at a fixed dt.
 Physics (`PlannerConfig.physics_check`): the kinematic model assumes the object moves rigidly
 with the fingers. Each stable grasp is also closed and lifted in MuJoCo (`_physics_check`), and
 a slide that ends in a grasp is played in MuJoCo from the end of its free approach
-(`_physics_slides`): the grasp is planned where the object comes to rest there, and a slide that falls short of F is aimed past
-its target by the shortfall (`_landed`). A plan's `final_pose` is therefore where execution
+(`_physics_slides`) before any grasp after it is checked in physics: the grasp is planned
+where the object comes to rest there, and a slide that falls short of F is aimed past its
+target by the shortfall (`_landed`). A plan's `final_pose` is therefore where execution
 leaves the object, not where the kinematic slide put it.
 """
 
@@ -122,6 +123,11 @@ class Budgets:
 Performed = tuple[AdaptedPreshape, SlidePlan, TablePose]
 """A slide of a plan: the adapted preshape, the slide, and where the object lies after it (the
 physics prediction with `physics_check`, else the slide's end)."""
+
+
+LIFT_ABORT_MARGIN_M = 0.01
+"""A physics check's lift ends early once the object, slipping no further, would end this far
+below the check's pass mark (`Planner._physics_lift`): the palm may overshoot its lift by a few mm."""
 
 
 class PlanningFailure(Exception):
@@ -363,15 +369,18 @@ class Planner:
                                 best_partial = (q_m, slide, adapted)
                             failures.append(f"{adapted.name}/{manipulation.name}: {slide.reason}")
                             break
-                        grasp = self._grasp_after(types, slide, slide.target, started)
+                        # with physics: first whether the goal offers a stable grasp by kinematics alone;
+                        # `_landed` plays the slide, then searches the grasp with physics checks
+                        grasp = self._grasp_after(types, slide, slide.target, started, physics=not self.config.physics_check)
                         if grasp.success:
                             try:
                                 landed = slide.target
                                 if self.config.physics_check:  # where physics puts the object, not where the slide aimed
-                                    slide, landed, grasp = self._landed(pose, performed, adapted, current, slide, grasp, types, bounds,
+                                    slide, landed, grasp = self._landed(pose, performed, adapted, current, slide, types, bounds,
                                                                         seed, started)
-                                return self._build(pose, landed, [*performed, (adapted, slide, landed)], preshape.name, grasp, category,
-                                                   manipulation.name, bounds, "pregrasp", seed, started)
+                                if grasp.success:
+                                    return self._build(pose, landed, [*performed, (adapted, slide, landed)], preshape.name, grasp,
+                                                       category, manipulation.name, bounds, "pregrasp", seed, started)
                             except PlanningFailure as failure:  # the arm motions or the slide in physics failed: go on searching
                                 failures.append(f"{adapted.name}/{manipulation.name}: {failure}")
                                 if isinstance(failure, FellShort):  # a partial manipulation by Q_m (eq. 8)
@@ -479,14 +488,22 @@ class Planner:
                     return False
         return True
 
-    def _grasp_after(self, types: Sequence, slide: SlidePlan, pose: TablePose, started: float) -> GraspResult:
+    def _grasp_after(self, types: Sequence, slide: SlidePlan, pose: TablePose, started: float, physics: bool = True) -> GraspResult:
         """The final grasp search at `pose` after `slide`: the arm is at the object after the
-        slide, so its end pose seeds the grasp IK."""
+        slide, so its end pose seeds the grasp IK. `physics=False`: kinematics only, without the
+        physics check (`_physics_check`) of its candidates, and not counted in the candidate
+        budget (the search with physics that follows evaluates the same candidates again)."""
         self.grasps.seeds = {s: (path[-1],) for s, path in slide.arm_paths.items()}
+        validate, used = self.grasps.validate, self.grasp_candidates_used
+        if not physics:
+            self.grasps.validate = None
         try:
             return self._grasp(types, pose, started)
         finally:
             self.grasps.seeds = {}
+            self.grasps.validate = validate
+            if not physics:
+                self.grasp_candidates_used = used
 
     def _physics_slides(self, start_pose: TablePose, slides: Sequence[Performed], seed: int,
                         region: RegionBounds | None = None) -> tuple[bool, TablePose]:
@@ -540,22 +557,33 @@ class Planner:
                            cache=self._physics_states)  # a slide aimed anew begins with the same approach and press
 
     def _landed(self, start_pose: TablePose, performed: Sequence[Performed], adapted: AdaptedPreshape, current: TablePose,
-                slide: SlidePlan, grasp: GraspResult, types: Sequence, bounds: RegionBounds, seed: int,
+                slide: SlidePlan, types: Sequence, bounds: RegionBounds, seed: int,
                 started: float) -> tuple[SlidePlan, TablePose, GraspResult]:
         """The slide as physics plays it (`_physics_slides`): the slide, where it leaves the object,
-        and a grasp that lifts the object there. The grasp found at the slide's goal g is checked
-        in physics where the object landed (l). When the object falls short of F or that grasp
-        does not lift it there, the slide is aimed past its target by the shortfall
-        (`_aimed`), up to `slide_corrections` times; at last the grasp is searched anew at the
-        landing in F nearest to g. Raises `PlanningFailure` when no landing in F gives a grasp,
-        `FellShort` (a partial manipulation, §4.2) when none lies in F."""
+        and a grasp that lifts the object there. Once the slide has been played and left the object
+        upright, the grasp is searched at the slide's goal g, each candidate checked in physics,
+        and the grasp found is checked where the object landed (l); an unsuccessful search is
+        returned as it is (G_f holds no grasp at g). When the object falls short of F or that grasp does not
+        lift it at l, the slide is aimed past its target by the shortfall (`_aimed`), up to
+        `slide_corrections` times; at last the grasp is searched anew at the landing in F nearest
+        to g. Raises `PlanningFailure` when no landing in F gives a grasp, `FellShort` (a partial
+        manipulation, §4.2) when none lies in F.
+        The slide is played before any grasp is checked in physics: a slide that tips the object
+        over costs no grasp checks (a stapler's top grasp passed its check at six slides' goals,
+        and each slide then tipped the stapler over)."""
         goal = slide.target
+        first = slide
+        grasp: GraspResult | None = None
         landings: list[tuple[float, SlidePlan, TablePose]] = []
         ended_in, landed = self._physics_slides(start_pose, [*performed, (adapted, slide, goal)], seed, bounds)
         nearest: tuple[float, SlidePlan, TablePose] | None = None  # the landing nearest to F
         for k in range(self.config.slide_corrections + 1):
             if nearest is None or bounds.distance(landed.x, landed.y) < nearest[0]:
                 nearest = (bounds.distance(landed.x, landed.y), slide, landed)
+            if grasp is None:  # the first slide played has left the object upright on the table
+                grasp = self._grasp_after(types, first, goal, started)
+                if not grasp.success:
+                    return first, goal, grasp
             if ended_in and bounds.contains(landed.x, landed.y):
                 if self._approach_free(grasp.hands, landed) and self._physics_check(grasp.hands, landed) is None:
                     return slide, landed, grasp
@@ -708,8 +736,26 @@ class Planner:
             ended.append(phase.name)
             return len(ended) == len(phases) and float(phase.object_final[2] - rest[2]) < LIFT_MIN_M
 
+        rest_z = float(self.scene.object_pose_qpos(object_pose)[2])
+        at_lift: list[float] = []  # palm and object heights when the lift begins
+
+        def falling_behind(name: str, obj: np.ndarray, palm: np.ndarray) -> bool:
+            """During the lift: the object has slipped so far down in the hand that, slipping no
+            further, it ends below `physics_rise` of the lift, the check's pass mark (drop d of
+            the object relative to the palm since the lift began, rise r0 of the object above its
+            rest then: it ends at most lift_height − d + r0 up), with `LIFT_ABORT_MARGIN_M` to
+            spare. An object that slid down a hand does not climb back up it."""
+            if name != "lift":
+                return False
+            if not at_lift:
+                at_lift.extend((float(palm[2]), float(obj[2])))
+                return False
+            drop = (float(palm[2]) - at_lift[0]) - (float(obj[2]) - at_lift[1])
+            best = cfg.lift_height - drop + (at_lift[1] - rest_z)
+            return best < cfg.physics_rise * cfg.lift_height - LIFT_ABORT_MARGIN_M
+
         record = execute(self.scene, phases, initial, object_pose, settle_s=0.02, hold_s=cfg.physics_hold_s, disturbance=None,
-                         stop=unlifted)
+                         stop=unlifted, watch=falling_behind)
         verdict = judge(record)  # the judge's own lifted and held tests, and at least `physics_rise` of the lift
         rise = float(record.hold.object_final[2] - record.rest_pose[2])
         if not verdict.lifted or rise < cfg.physics_rise * cfg.lift_height:

@@ -42,7 +42,7 @@ POSES = 3
 # by their count budgets, so that two runs (local, Ray) give the same lines (a failing food
 # container plan with the category fallback took 40-80 s, near the default 120 s under load)
 SMALL = ["bench", "--table", "2", "--objects", OBJECTS, "--poses", str(POSES), "--workers", "2", "--budget", "600"]
-TIME_FIELDS = ("mean_s", "median_s", "physics_mean_s")
+TIME_FIELDS = ("mean_s", "median_s", "physics_mean_s", "replan_mean_s")
 
 
 def run_cli(argv: list[str]) -> tuple[int, dict, str]:
@@ -93,6 +93,7 @@ def test_small_run_writes_one_line_per_trial(small_run):
         assert set(r["timings_s"]) == {"pregrasp", "grasp", "trajectory", "total"}
         if r["plan"]["success"]:
             assert r["physics"] is not None and r["physics_time_s"] > 0
+            assert r["replan_time_s"] >= 0.0  # the closed loop's re-planning, apart from the physics time
         else:
             assert r["physics"] is None and r["failure"]
     # every planner saw the same poses

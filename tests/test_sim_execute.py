@@ -125,6 +125,33 @@ def test_a_stop_after_a_phase_ends_the_execution_and_is_never_held():
     assert any(r.startswith("held:") for r in judge(early).reasons) or not judge(early).lifted
 
 
+def test_a_watch_ends_the_execution_at_the_sample_it_fires_on():
+    """`watch` (the planner's physics check: a lift in which the object falls behind the palm)
+    sees every recorded sample with the phase name and the object's and palm's poses, and ends
+    the execution at the first that it returns True for: that phase's record stops there, the
+    same bit for bit as far as it goes, with no later phases, no hold and no pushes."""
+    scene = sim_fixtures.stapler_scene()
+    plan = sim_fixtures.air_plan()
+    full = sim_fixtures.air_record()
+    last = plan.phases[-1].name
+    seen = []
+
+    def watch(name, obj, palm):
+        seen.append(name)
+        assert obj.shape == (7,) and palm.shape == (7,)
+        return name == last and len([n for n in seen if n == last]) == 5
+
+    record = execute(scene, plan.phases, plan.initial_q, plan.object_pose, watch=watch)
+    assert record.stopped_after == last and len(record.phases) == len(plan.phases)
+    cut = record.phases[-1]
+    assert len(cut.times) == 6  # the phase's first sample and the five it watched
+    assert cut.times[-1] == pytest.approx(cut.times[0] + 5 * RECORD_DT)
+    assert np.array_equal(cut.object_pose, full.phases[-1].object_pose[:6])
+    assert np.array_equal(cut.palm_pose, full.phases[-1].palm_pose[:6])
+    assert record.hold.sim_s == 0.0 and record.disturbances == ()
+    assert set(seen) == {p.name for p in plan.phases if p.trajectory.duration > 0}
+
+
 # --------------------------------------------------------------------------------------------
 # What a record holds
 

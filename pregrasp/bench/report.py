@@ -86,6 +86,7 @@ def summarize(records: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
         "mean_s": {p: _mean([r["timings_s"][p] for r in timed]) for p in TIMING_PHASES},
         "median_s": {p: _median([r["timings_s"][p] for r in timed]) for p in TIMING_PHASES},
         "physics_mean_s": _mean(physics_times),
+        "replan_mean_s": _mean([r["replan_time_s"] for r in executed if r.get("replan_time_s") is not None]),
     }
     out["plan_rate"] = out["plan_success"] / n if n else None
     out["physics_rate"] = out["physics_success"] / n if n else None
@@ -268,14 +269,14 @@ def report_markdown(report: Mapping[str, Any]) -> str:
     lines += ["", "## Planning times (s)", "",
               "Mean (median) per phase over the trials that ran to an end; the paper's means beside (it prints no total: "
               "the sum of its phases).", "",
-              "| category | planner | database | pre-grasp | grasp | trajectory | total | paper pre-grasp | paper grasp | paper trajectory | paper total | physics run |",
-              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+              "| category | planner | database | pre-grasp | grasp | trajectory | total | paper pre-grasp | paper grasp | paper trajectory | paper total | physics run | closed-loop re-planning |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for row in report["rows"]:
         ours = [f"{m} ({_s(row['median_s'][p])})" if m != "–" else m for m, p in zip(_phase_times(row["mean_s"], row["strategy"]), TIMING_PHASES)]
         paper = row["paper"]["mean_s"] if row["paper"] else {}
         theirs = [_s(paper.get(p)) for p in TIMING_PHASES]
         lines.append(f"| {row['label']} | {STRATEGY_NAMES[row['strategy']]} | {row['variant']}{' (ref.)' if row['reference'] else ''} | "
-                     + " | ".join(ours) + " | " + " | ".join(theirs) + f" | {_s(row['physics_mean_s'])} |")
+                     + " | ".join(ours) + " | " + " | ".join(theirs) + f" | {_s(row['physics_mean_s'])} | {_s(row.get('replan_mean_s'))} |")
     if report["ratios"]:
         lines += ["", "## Ratios the paper discusses", "",
                   "First over second: success rates and mean times per phase, ours (paper).", "",

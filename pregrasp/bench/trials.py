@@ -24,7 +24,7 @@ TIMING_PHASES = ("pregrasp", "grasp", "trajectory", "total")
 STATUSES = ("ok", "error", "timeout", "crash")
 # Fields of a record that depend on the machine, its load or the worker that ran the trial: all
 # others are the same whichever runner or worker ran it (plans are deterministic given pose+seed).
-RUN_DEPENDENT_FIELDS = ("timings_s", "physics_time_s", "trial_time_s", "run")
+RUN_DEPENDENT_FIELDS = ("timings_s", "physics_time_s", "replan_time_s", "trial_time_s", "run")
 
 
 @dataclass(frozen=True)
@@ -157,7 +157,7 @@ def error_record(spec: TrialSpec, status: str, reason: str, trial_time_s: float 
     assert status in STATUSES[1:]
     return {
         **base_record(spec), "status": status, "plan": {"success": False}, "physics": None,
-        "failure": reason[:2000], "timings_s": None, "physics_time_s": None, "trial_time_s": trial_time_s,
+        "failure": reason[:2000], "timings_s": None, "physics_time_s": None, "replan_time_s": None, "trial_time_s": trial_time_s,
     }
 
 
@@ -182,6 +182,7 @@ def run_trial(spec: TrialSpec, context: TrialContext) -> dict[str, Any]:
         "failure": plan.failure or None,
         "timings_s": {k: float(plan.timings_s.get(k, 0.0)) for k in TIMING_PHASES},
         "physics_time_s": None,
+        "replan_time_s": None,
     }
     if plan.success and spec.physics:
         from pregrasp.sim.closed_loop import execute_closed_loop
@@ -190,12 +191,16 @@ def run_trial(spec: TrialSpec, context: TrialContext) -> dict[str, Any]:
         t0 = time.perf_counter()
         scene = context.scene(spec.object)
         notes: tuple[str, ...] = ()
+        replan_s = 0.0
         if spec.closed_loop:
             result = execute_closed_loop(scene, plan, planner, disturbance=True)
             verdict, notes = result.verdict, result.notes
+            replan_s = sum(float(p.timings_s.get("total", 0.0)) for p in result.replans)
         else:
             _, verdict = execute_plan(scene, plan, disturbance=True)
-        record["physics_time_s"] = time.perf_counter() - t0
+        # executing and judging, apart from the closed loop's re-planning (planning time, §6.5)
+        record["physics_time_s"] = time.perf_counter() - t0 - replan_s
+        record["replan_time_s"] = replan_s
         v = verdict.to_dict()
         record["physics"] = _finite({**{k: v[k] for k in ("success", "slide_ok", "slide_slip_mm", "lifted", "held", "lift_height_m",
                                                           "hold_drop_m", "disturbance_ok", "reasons")},

@@ -69,6 +69,11 @@ Stop = Callable[["PhaseRecord", np.ndarray], bool]
 execution there: no more phases, no hold, no pushes (e.g. a lift that left the object on the
 table has failed, whatever a hold would do)."""
 
+Watch = Callable[[str, np.ndarray, np.ndarray], bool]
+"""Called at every recorded sample with the phase name, the object's pose (7,) and the acting
+palm's (7,); True ends the execution at that sample, as `Stop` does after a phase (e.g. a lift
+in which the object has fallen too far behind the palm to end high enough)."""
+
 Observer = Callable[[str, mujoco.MjData], None]
 """Called with the phase name and the live `MjData` at every recorded sample (e.g. to film it);
 it must not change the data."""
@@ -361,6 +366,7 @@ class _Runner:
     object_mask: np.ndarray
     table_geoms: frozenset[int]
     observer: Observer | None = None
+    watched: bool = False  # a `Watch` ended the last phase run early
     _force: np.ndarray = field(default_factory=lambda: np.zeros(6))
 
     def apply_command(self) -> None:
@@ -412,10 +418,11 @@ class _Runner:
         return float(d.time), obj, palm_pose, pads, touching, force
 
     def run(self, name: str, kind: str, side: str, steps: int,
-            targets: np.ndarray | None = None, columns: np.ndarray | None = None) -> PhaseRecord:
+            targets: np.ndarray | None = None, columns: np.ndarray | None = None, watch: Watch | None = None) -> PhaseRecord:
         """Step `steps` times; before step k set the command of `columns` to `targets[k]`.
         Without targets the command is constant and MuJoCo steps a whole recording period at a
-        time (`mj_step` with nstep): no Python runs between those steps."""
+        time (`mj_step` with nstep): no Python runs between those steps. Stops early at the
+        first sample for which `watch` returns True (the record ends there, `watched` set)."""
         wall = time.perf_counter()
         t_start = float(self.data.time)
         rows = [self.sample(side)]
@@ -439,6 +446,9 @@ class _Runner:
             rows.append(self.sample(side))
             if self.observer is not None:
                 self.observer(name, d)
+            if watch is not None and watch(name, rows[-1][1], rows[-1][2]):
+                self.watched = True
+                break
         times, objs, palms, pads, touching, forces = zip(*rows)
         return PhaseRecord(
             name=name, kind=kind, side=side, t_start=t_start, t_end=float(self.data.time),
@@ -580,13 +590,15 @@ def execute(
     observer: Observer | None = None,
     replan: Replanner | None = None,
     stop: Stop | None = None,
+    watch: Watch | None = None,
     cache: StateCache | None = None,
 ) -> ExecutionRecord:
     """Execute `phases` open-loop from `initial_q` (all scene joints, `scene.joint_names` order)
     with the object at `object_pose`; see the module docstring. `disturbance=None` skips the
     push test; `observer` sees every recorded sample (not the pushes); `replan` may replace the
     rest of the plan after any phase (closed loop; its phases are validated the same way from
-    the current command); `stop` may end the execution after any phase (`Stop`); `cache`
+    the current command); `stop` may end the execution after any phase (`Stop`), `watch` at
+    any recorded sample (`Watch`); `cache`
     resumes from the state after the longest prefix of settle and phases it holds, and keeps the
     new states (`StateCache`; ignored with an `observer` or a `replan`). Raises `PlanError` for a
     plan that cannot run, before stepping anything."""
@@ -614,7 +626,8 @@ def execute(
     stopped_after: str | None = None
     queue = list(compiled)
     k = 0
-    keys = _state_keys(initial_q, object_qpos, settle_s, compiled) if cache is not None and observer is None and replan is None else []
+    keys = (_state_keys(initial_q, object_qpos, settle_s, compiled)
+            if cache is not None and observer is None and replan is None and watch is None else [])
     resumed = None  # the settle and the first k phases as an earlier execution simulated them
     for j, key in enumerate(keys):
         hit = cache.get(key, model)
@@ -646,10 +659,10 @@ def execute(
         if steps == 0:  # a single sample: a new command, no time
             runner.command[item.columns] = traj.positions[-1]
             runner.apply_command()
-        records.append(runner.run(item.phase.name, item.phase.kind, item.side, steps, targets, item.columns))
+        records.append(runner.run(item.phase.name, item.phase.kind, item.side, steps, targets, item.columns, watch))
         if keys:
             cache.put(keys[k], model, runner, (settle, *records))
-        if stop is not None and stop(records[-1], settle.object_final):
+        if runner.watched or (stop is not None and stop(records[-1], settle.object_final)):
             queue, stopped_after = queue[:k], item.phase.name
             hold_s = 0.0
             disturbance = None
