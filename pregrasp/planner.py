@@ -560,13 +560,13 @@ class Planner:
                 slide: SlidePlan, types: Sequence, bounds: RegionBounds, seed: int,
                 started: float) -> tuple[SlidePlan, TablePose, GraspResult]:
         """The slide as physics plays it (`_physics_slides`): the slide, where it leaves the object,
-        and a grasp that lifts the object there. Once the slide has been played and left the object
-        upright, the grasp is searched at the slide's goal g, each candidate checked in physics,
-        and the grasp found is checked where the object landed (l); an unsuccessful search is
-        returned as it is (G_f holds no grasp at g). When the object falls short of F or that grasp does not
-        lift it at l, the slide is aimed past its target by the shortfall (`_aimed`), up to
-        `slide_corrections` times; at last the grasp is searched anew at the landing in F nearest
-        to g. Raises `PlanningFailure` when no landing in F gives a grasp, `FellShort` (a partial
+        and a grasp that lifts the object there. Once the slide has been played and left the
+        object upright, the grasp is searched at the slide's goal g, each candidate checked in
+        physics, and the grasp found is checked where the object landed (l); an unsuccessful
+        search is returned as it is (G_f holds no grasp at g). When the object falls short of F
+        or that grasp does not lift it at l, the slide is aimed past its target by the shortfall
+        (`_aimed`), up to `slide_corrections` times; at last the grasp is searched anew at the
+        landing in F nearest to g. Raises `PlanningFailure` when no landing in F gives a grasp, `FellShort` (a partial
         manipulation, §4.2) when none lies in F.
         The slide is played before any grasp is checked in physics: a slide that tips the object
         over costs no grasp checks (a stapler's top grasp passed its check at six slides' goals,
