@@ -1095,11 +1095,8 @@ class _TrajectoryBuilder:
         self._lift(hands, names, object_pose, self.p.config.lift_height)
 
     def _retreat(self, sides: Sequence[str], names: Sequence[str], object_pose: TablePose) -> None:
-        """Each palm straight up by `retreat`, or by a half or a quarter of it where the arm cannot
-        go that high collision-free (a hand close to the body: raising it folds the elbow onto the
-        shoulder; a ruler slid to the near table edge, palm 9 cm from the arm's base: its wrist
-        links met links 0–1 at 6 and 3 cm up, not at 1.5). The motion that follows is planned
-        collision-free from there."""
+        """Each palm straight up by `retreat`, or by half of it where the arm cannot go that high
+        collision-free (a hand close to the body: raising it folds the elbow onto the shoulder)."""
         goal = {}
         self._sync_query(object_pose)
         for side in sides:
@@ -1109,7 +1106,7 @@ class _TrajectoryBuilder:
                 return not self.query.in_collision()
 
             seed = self._vector(self.robot.ik_joints(side))
-            for height in (self.p.config.retreat, self.p.config.retreat / 2, self.p.config.retreat / 4):
+            for height in (self.p.config.retreat, self.p.config.retreat / 2):
                 result = arm_ik(self.robot, side).solve(Pose(palm.pos + np.array([0.0, 0.0, height]), palm.rot), seed=seed, accept=free)
                 if result.success:
                     break

@@ -307,35 +307,3 @@ def test_a_grasp_search_ends_when_its_physics_checks_are_used_up(cd_planner, cd_
     assert not result.success and result.reason.startswith("no stable grasp")
     assert planner.physics_checks_used == 0 and planner.grasps.rejections["physics check budget used up"] == 1
     assert result.grasp_type == "edge_pinch" and planner.grasp_candidates_used == result.candidates < 600
-
-
-def test_a_hand_slid_close_to_the_body_retreats_as_high_as_its_arm_allows():
-    """The right hand at the end of a ruler's slide to the near table edge (recorded from the
-    planner: Table 2 pose 6), its palm 9 cm from the arm's base: raising it 6 or 3 cm folds the
-    wrist links onto links 0–1 of the arm. The retreat goes 1.5 cm up, free of collisions, and
-    the motion that follows starts there."""
-    from pathlib import Path
-
-    from pregrasp.planner import _TrajectoryBuilder
-    from pregrasp.world.kinematics import Pose, arm_ik
-
-    data = json.loads((Path(__file__).parent / "data" / "ruler_slide_end_near_body.json").read_text())
-    planner = Planner(scene_for(load_library_object(data["object"])), load_database(), PlannerConfig(physics_check=False))
-    pose = TablePose(**data["object_pose"])
-    builder = _TrajectoryBuilder(planner, 0)
-    builder.state.update(data["joints"])
-    names = builder._joints(["right"])
-    builder._sync_query(pose)
-    palm = builder.query.palm_pose("right")
-    seed = builder._vector(planner.robot.ik_joints("right"))
-    for height in (0.06, 0.03):  # straight up as high as the first two tries: the arm meets itself
-        result = arm_ik(planner.robot, "right").solve(Pose(palm.pos + np.array([0.0, 0.0, height]), palm.rot), seed=seed)
-        assert result.success
-        builder.query.set_arm("right", result.q)
-        assert any(c.kind == "robot-robot" for c in builder.query.collisions())
-    builder._retreat(["right"], names, pose)
-    assert builder.phases[-1].name == "retreat"
-    builder._sync_query(pose)
-    raised = builder.query.palm_pose("right").pos - palm.pos
-    assert raised[2] == pytest.approx(0.015, abs=1e-3) and np.hypot(raised[0], raised[1]) < 1e-3
-    assert not builder.query.collisions()
