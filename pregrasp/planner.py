@@ -184,10 +184,12 @@ class Planner:
         self.grasps.rejections.clear()
 
     # ------------------------------------------------------------------------------------------
-    def plan(self, pose: TablePose, strategy: str = "pregrasp", seed: int = 0, start: np.ndarray | None = None) -> Plan:
+    def plan(self, pose: TablePose, strategy: str = "pregrasp", seed: int = 0, start: np.ndarray | None = None,
+             in_place: bool = False) -> Plan:
         """Plan the acquisition of the object lying at `pose`. The robot starts at `start` (all
         scene joints, `scene.joint_names` order; default: its home configuration), e.g. where a
-        closed-loop execution left it; the search itself always seeds from home."""
+        closed-loop execution left it; the search itself always seeds from home. `in_place`
+        (pre-grasp strategy): only the final grasp where the object lies, no slide (`_in_place`)."""
         if strategy not in STRATEGIES:
             raise ValueError(f"unknown strategy {strategy!r} (known: {', '.join(STRATEGIES)})")
         started = time.perf_counter()
@@ -199,6 +201,8 @@ class Planner:
         try:
             if strategy == "direct":
                 plan = self._direct(pose, rng, seed, started)
+            elif in_place:
+                plan = self._in_place(pose, seed, started)
             else:
                 plan = self._pregrasp(pose, rng, seed, started)
         except PlanningFailure as failure:
@@ -440,6 +444,19 @@ class Planner:
             else:
                 failures.append(f"where it lies: {grasp.reason}")
         return None
+
+    def _in_place(self, pose: TablePose, seed: int, started: float) -> Plan:
+        """The final grasp where the object lies, no slide: the classified category's grasp types,
+        then the database's others, with the plan's whole budgets (the closed loop's re-planning
+        of a plan whose rest is a grasp in place, `pregrasp.sim.closed_loop`)."""
+        category = self._category()
+        own = {g: self.db.grasp_types[g] for p in category.preshapes for g in p.grasp_types}
+        types = [*own.values(), *(g for name, g in self.db.grasp_types.items() if name not in own)]
+        grasp = self._grasp(types, pose, started, share=False)
+        if not grasp.success:
+            raise PlanningFailure(f"where it lies: {grasp.reason}")
+        self.stats["grasped_in_place"] = True
+        return self._build(pose, pose, [], None, grasp, category, None, None, "pregrasp", seed, started)
 
     def _direct(self, pose: TablePose, rng: np.random.Generator, seed: int, started: float) -> Plan:
         types = list(self.db.grasp_types.values())

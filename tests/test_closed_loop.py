@@ -86,3 +86,42 @@ def test_closed_loop_recovers_when_the_object_is_nudged_after_the_slide(tin):
     open_loop = execute_closed_loop(scene, plan, planner, disturbance=False, nudge=_nudge(scene), max_replans=0)
     assert open_loop.replans == ()
     assert not open_loop.verdict.success
+
+
+def test_a_plan_whose_rest_is_a_grasp_in_place_re_plans_only_that_grasp(tin, monkeypatch):
+    """A plan whose slide ends outside every final region and whose rest is a grasp where the
+    object lies (a §4.2 partial slide, then the grasp in place; here the tin's plan with its
+    region taken away): after the slide the closed loop asks the planner for that grasp alone
+    (`in_place`), not for a new plan that would slide again, and executes it. (Whether it lifts
+    the tin is physics' verdict: this two-palm grasp passed the planner's check and rose 7 cm in
+    the closed loop, short of the judge's 10.)"""
+    from dataclasses import replace
+
+    scene, planner, plan = tin
+    grasp_after_slide = replace(plan, final_region=None)
+    calls = []
+    original = planner.plan
+
+    def recording(pose, *args, **kwargs):
+        calls.append(kwargs.get("in_place", False))
+        return original(pose, *args, **kwargs)
+
+    monkeypatch.setattr(planner, "plan", recording)
+    result = execute_closed_loop(scene, grasp_after_slide, planner, disturbance=False)
+    assert calls == [True]
+    replanned = result.replans[0]
+    assert replanned.success and not replanned.slid and replanned.stats.get("grasped_in_place")
+    assert "slide" not in [p.kind for p in replanned.phases]
+    executed = [p.name for p in result.record.phases]
+    assert executed[-len(replanned.phases):] == [p.name for p in replanned.phases]
+
+
+def test_an_in_place_plan_grasps_the_object_where_it_lies_without_sliding():
+    """`Planner.plan(in_place=True)`: the stapler across the slide toward the right shoulder,
+    where the pre-grasp plan slides it, is grasped where it lies."""
+    planner = Planner(scene_for(load_library_object("stapler")), load_database())
+    pose = TablePose(0.405, 0.036, 0.26)
+    plan = planner.plan(pose, "pregrasp", seed=0, in_place=True)
+    assert plan.success, plan.failure
+    assert not plan.slid and plan.final_pose == pose and plan.final_region is None
+    assert plan.stats.get("grasped_in_place") and "slide" not in [p.kind for p in plan.phases]

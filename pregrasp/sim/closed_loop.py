@@ -6,7 +6,12 @@ grasp planned for that spot. Closed loop, execution stops after the hand has ret
 each slide (a phase of kind "retreat"), takes the object's actual pose from the simulation (as
 the paper's robot took it from its vision system) and asks the planner for a new plan from
 that pose and the robot's current configuration: another slide if the object is not in a final
-region, else the final grasp (Fig. 7b). The new plan's phases replace the rest of the old one.
+region, else the final grasp (Fig. 7b). When the rest of the plan is a grasp where the object
+lies outside any final region (after a §4.2 partial slide, the planner found no slide into F
+and grasped in place), only that grasp is re-planned (`Planner.plan(in_place=True)`), and the
+whole plan only if no grasp is found there: re-planned from scratch, such a plan tried new
+slides, which fell short like the ones before (a bat at Table 2 poses 15 and 16, slid three
+times and then grasped where it no longer was). The new plan's phases replace the rest of the old one.
 If the object is no longer flat on the table, or the new plan fails, execution goes on with
 the old plan (and the record says so).
 """
@@ -46,11 +51,14 @@ def execute_closed_loop(scene: Scene, plan: Plan, planner: Planner, disturbance:
     replans: list[Plan] = []
     notes: list[str] = []
     region = plan.final_region if plan.slid else None
+    current = plan  # the plan being executed
+    retreats = 0  # its retreats done
 
     def after_phase(record: PhaseRecord, data: mujoco.MjData, command: np.ndarray):
-        nonlocal region
+        nonlocal region, current, retreats
         if record.kind != "retreat":
             return None
+        retreats += 1
         if nudge is not None:
             nudge(data)
         if len(replans) >= max_replans:
@@ -59,7 +67,18 @@ def execute_closed_loop(scene: Scene, plan: Plan, planner: Planner, disturbance:
         if pose is None:
             notes.append("after a slide the object is tilted: the rest of the plan goes on unchanged")
             return None
-        new = planner.plan(pose, plan.strategy, plan.seed, start=command)
+        retreat_at = [k for k, p in enumerate(current.phases) if p.kind == "retreat"]
+        rest = current.phases[retreat_at[retreats - 1] + 1:] if retreats <= len(retreat_at) else ()
+        new = None
+        if current.final_region is None and not any(p.kind == "slide" for p in rest):  # the rest: a grasp in place
+            new = planner.plan(pose, plan.strategy, plan.seed, start=command, in_place=True)
+            if not new.success:
+                replans.append(new)
+                notes.append(f"re-planned the grasp in place at ({pose.x:.3f}, {pose.y:.3f}, {pose.yaw:.2f}): failed; "
+                             "the whole plan is re-planned")
+                new = None
+        if new is None:
+            new = planner.plan(pose, plan.strategy, plan.seed, start=command)
         replans.append(new)
         if not new.success:
             notes.append(f"re-planned from ({pose.x:.3f}, {pose.y:.3f}, {pose.yaw:.2f}): failed ({new.failure[:200]}); "
@@ -69,6 +88,7 @@ def execute_closed_loop(scene: Scene, plan: Plan, planner: Planner, disturbance:
                      f"{'another slide, then ' if new.slid else ''}{new.grasp_type}")
         if new.slid:
             region = new.final_region
+        current, retreats = new, 0
         return sim_phases(new)
 
     initial = np.array([plan.initial_configuration[n] for n in scene.joint_names])
