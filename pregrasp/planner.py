@@ -423,8 +423,7 @@ class Planner:
         # "hand shapes from similar grasp classes": where a §4.2 slide left a jug, a box's
         # two-handed side grasp held it); whether one fits comes out of the grasp search (a
         # narrow box that would tip when slid may still be graspable in place).
-        own = {g: self.db.grasp_types[g] for p in category.preshapes for g in p.grasp_types}
-        types = {**own, **{name: g for name, g in self.db.grasp_types.items() if name not in own}}
+        own, types = self._in_place_types(category)
         searched = tried_in_place if current is pose else set()  # §4.2 slides moved the object: every grasp type is new there
         untried = [g for name, g in types.items() if name not in searched]
         # the others are extras on this category's budget, which may end before they are reached:
@@ -450,13 +449,17 @@ class Planner:
         then the database's others, with the plan's whole budgets (the closed loop's re-planning
         of a plan whose rest is a grasp in place, `pregrasp.sim.closed_loop`)."""
         category = self._category()
-        own = {g: self.db.grasp_types[g] for p in category.preshapes for g in p.grasp_types}
-        types = [*own.values(), *(g for name, g in self.db.grasp_types.items() if name not in own)]
-        grasp = self._grasp(types, pose, started, share=False)
+        grasp = self._grasp(list(self._in_place_types(category)[1].values()), pose, started, share=False)
         if not grasp.success:
             raise PlanningFailure(f"where it lies: {grasp.reason}")
         self.stats["grasped_in_place"] = True
         return self._build(pose, pose, [], None, grasp, category, None, None, "pregrasp", seed, started)
+
+    def _in_place_types(self, category: ObjectCategory) -> tuple[dict, dict]:
+        """The grasp types searched where the object lies, by name: (the category's own, those
+        followed by the database's others)."""
+        own = {g: self.db.grasp_types[g] for p in category.preshapes for g in p.grasp_types}
+        return own, {**own, **{name: g for name, g in self.db.grasp_types.items() if name not in own}}
 
     def _direct(self, pose: TablePose, rng: np.random.Generator, seed: int, started: float) -> Plan:
         types = list(self.db.grasp_types.values())
@@ -589,18 +592,15 @@ class Planner:
         over costs no grasp checks (a stapler's top grasp passed its check at six slides' goals,
         and each slide then tipped the stapler over)."""
         goal = slide.target
-        first = slide
-        grasp: GraspResult | None = None
         landings: list[tuple[float, SlidePlan, TablePose]] = []
         ended_in, landed = self._physics_slides(start_pose, [*performed, (adapted, slide, goal)], seed, bounds)
+        grasp = self._grasp_after(types, slide, goal, started)  # the slide has left the object upright
+        if not grasp.success:
+            return slide, goal, grasp
         nearest: tuple[float, SlidePlan, TablePose] | None = None  # the landing nearest to F
         for k in range(self.config.slide_corrections + 1):
             if nearest is None or bounds.distance(landed.x, landed.y) < nearest[0]:
                 nearest = (bounds.distance(landed.x, landed.y), slide, landed)
-            if grasp is None:  # the first slide played has left the object upright on the table
-                grasp = self._grasp_after(types, first, goal, started)
-                if not grasp.success:
-                    return first, goal, grasp
             if ended_in and bounds.contains(landed.x, landed.y):
                 if self._approach_free(grasp.hands, landed) and self._physics_check(grasp.hands, landed) is None:
                     return slide, landed, grasp

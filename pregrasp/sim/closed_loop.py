@@ -67,10 +67,9 @@ def execute_closed_loop(scene: Scene, plan: Plan, planner: Planner, disturbance:
         if pose is None:
             notes.append("after a slide the object is tilted: the rest of the plan goes on unchanged")
             return None
-        retreat_at = [k for k, p in enumerate(current.phases) if p.kind == "retreat"]
-        rest = current.phases[retreat_at[retreats - 1] + 1:] if retreats <= len(retreat_at) else ()
         new = None
-        if current.final_region is None and not any(p.kind == "slide" for p in rest):  # the rest: a grasp in place
+        slides_left = sum(p.kind == "retreat" for p in current.phases) - retreats  # each slide ends in a retreat
+        if current.final_region is None and slides_left <= 0:  # the rest: a grasp in place
             new = planner.plan(pose, plan.strategy, plan.seed, start=command, in_place=True)
             if not new.success:
                 replans.append(new)
