@@ -87,7 +87,12 @@ class PlannerConfig:
     lift_speed: float = 0.05  # m/s of the palms during the lift
     squeeze: float = 0.2  # rad: grasp fingers commanded past contact along their closing direction so the servos grip
     palm_press: float = 0.01  # m: with two hands, the palms are commanded at least this far into the object along their normals
-    press_force_safety: float = 2.0  # palms and dragging pads press with this multiple of the normal force that just does the job
+    press_force_safety: float = 2.0  # dragging pads press with this multiple of the normal force that just does the job
+    # two palms squeeze with this multiple of the force whose friction carries the object (`palm_depth`):
+    # the fingers' pads take part of the press, a palm touches a face at one point, and the arms give
+    # under the lift (a 1.5 kg book at 2x: 12 N on the right hand, it rose 3.3 cm of 15 and slid out;
+    # at 3x: 18 N, lifted 13 cm; Table 2, 18 poses: the book confirmed at 12 -> 17, the food container 17 -> 17)
+    palm_force_safety: float = 3.0
     arm_speed: float = 0.5  # free and approach motions at this fraction of the joint velocity limits (the servos lag v × damping / kp and saturate)
     press: float = 0.2  # rad: slide fingers commanded past contact into the object so that they press while dragging
     adaptation_preshapes: int = 4  # adapted preshapes tried, best first
@@ -1161,11 +1166,11 @@ class _TrajectoryBuilder:
     def palm_depth(self, side: str, point: np.ndarray, normal: np.ndarray, palms: int) -> float:
         """How far (m) a palm is commanded into the object (at least `palm_press`) so that its
         position servos press it with the force whose friction carries the object, times
-        `press_force_safety`: F = s m g / (palms μ), μ the hand's friction, through the servos'
+        `palm_force_safety`: F = s m g / (palms μ), μ the hand's friction, through the servos'
         compliance along the palm normal at its contact point (`arm_compliance`) (physics: a
         1.5 kg book squeezed by two palms 1 cm deep, ~10 N each, slid out of them; 1.5 cm,
-        ~19 N, lifted it)."""
-        force = self.p.config.press_force_safety * self.p.scene.object.mass * GRAVITY / (palms * HAND_FRICTION)
+        ~19 N, lifted it at one pose; at others it still slid out: `palm_force_safety`)."""
+        force = self.p.config.palm_force_safety * self.p.scene.object.mass * GRAVITY / (palms * HAND_FRICTION)
         return max(self.p.config.palm_press, force * self.arm_compliance(side, point, normal))
 
     def _wrist_locked_ik(self, side: str, q: np.ndarray):

@@ -90,7 +90,7 @@ def test_palms_press_with_the_force_that_carries_the_weight(db):
         builder._sync_query(BOOK_STRAIGHT)
         palm = planner.query.palm_pose("right")
         depths[name] = builder.palm_depth("right", palm.pos + palm.rot @ planner.grasps.palm_contact("right"), -palm.rot[:, 1], 2)
-    # a light box needs less than the 1 cm minimum; 1.5 kg: 2 x 14.7 N per palm through ~0.5 mm/N of servos
+    # a light box needs less than the 1 cm minimum; 1.5 kg: 3 x 7.4 N per palm (`palm_force_safety`) through ~0.5-1 mm/N of servos
     assert depths["food_container"] == pytest.approx(PlannerConfig().palm_press)
     assert 0.011 < depths["dictionary"] < 0.03
 

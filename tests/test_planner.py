@@ -279,9 +279,9 @@ def test_user_mesh_plan_renders_from_its_file(tmp_path, capsys):
 
 @pytest.mark.parametrize("name", ["water_jug", "cookie_tin"])
 def test_palms_press_as_deep_as_the_weight_needs(name):
-    """Two palms press each with N = s m g / (2 μ) (s = `press_force_safety`) through the servos'
+    """Two palms press each with N = s m g / (2 μ) (s = `palm_force_safety`) through the servos'
     compliance c along the palm normal at the palm's contact point: depth N c, at least
-    `palm_press` (a 3.85 kg jug: 38 N, deeper than 1 cm; a 0.45 kg tin: 4.4 N, the minimum)."""
+    `palm_press` (a 3.85 kg jug: 57 N, deeper than 1 cm; a 0.45 kg tin: 6.6 N, the minimum)."""
     planner = Planner(scene_for(load_library_object(name)), load_database())
     import pregrasp.planner as planner_module
 
@@ -290,7 +290,7 @@ def test_palms_press_as_deep_as_the_weight_needs(name):
     palm = planner.query.palm_pose("right")
     point = palm.pos + palm.rot @ planner.grasps.palm_contact("right")
     depth = builder.palm_depth("right", point, -palm.rot[:, 1], 2)
-    needed = planner.config.press_force_safety * planner.scene.object.mass * 9.81 / 2
+    needed = planner.config.palm_force_safety * planner.scene.object.mass * 9.81 / 2
     if name == "water_jug":
         assert depth > planner.config.palm_press and 0.25e-3 < depth / needed < 2e-3  # compliance, m/N
     else:

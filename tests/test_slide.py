@@ -42,6 +42,34 @@ def test_flat_object_never_tips():
         assert not planner.tips_over(start, target, push_height=0.0012)
 
 
+def test_a_bat_dragged_from_above_rolls_across_its_axis_but_slides_along_it():
+    """A bat lying at yaw −0.68 (axis (0.78, −0.63)): pads on its top may drag it along its axis
+    and up to `roll_across` across it; farther across it rolls under them. A pad on its side
+    pushing it that way (its inward normal along the motion) takes it along: not refused; one on
+    the other side pulls off it. The test is the contact normal's tilt, whatever the local radius
+    (the handle is thinner than the barrel)."""
+    planner = SlidePlanner(SceneQuery(scene_for(load_library_object("baseball_bat"))))
+    start = TablePose(0.657, -0.595, -0.68)
+    axis = np.array([math.cos(start.yaw), math.sin(start.yaw)])
+    across = np.array([-axis[1], axis[0]])
+    centre = np.array([start.x, start.y, planner.centre_z])
+
+    def moved(d: np.ndarray) -> TablePose:
+        return TablePose(start.x + d[0], start.y + d[1], start.yaw)
+
+    handle_top = centre + np.r_[0.3 * axis, 0.0] + [0.0, 0.0, 0.012]  # 1.2 cm radius there
+    behind = centre + np.r_[-0.01 * across, 0.0] + [0.0, 0.0, 0.01]  # 45° from the top, on the side the motion leaves
+    assert planner.rolls_under(start, moved(0.14 * across - 0.15 * axis), handle_top[None, :])
+    assert not planner.rolls_under(start, moved(-0.2 * axis), handle_top[None, :])
+    assert not planner.rolls_under(start, moved(-0.2 * axis + 0.015 * across), handle_top[None, :])
+    assert not planner.rolls_under(start, moved(0.14 * across), np.array([handle_top, behind + [0.0, 0.0, -0.005]]))
+    assert planner.rolls_under(start, moved(-0.14 * across), np.array([handle_top, behind + [0.0, 0.0, -0.005]]))
+    assert not planner.rolls_under(start, moved(0.14 * across), np.zeros((0, 3)))  # nothing touches
+    # a box is no body of revolution: never refused
+    box = SlidePlanner(SceneQuery(scene_for(load_library_object("dictionary"))))
+    assert not box.rolls_under(start, moved(0.14 * across), handle_top[None, :])
+
+
 def test_targets_lie_in_the_region_nearest_first():
     region = RegionBounds(0.31, 0.33, -0.55, -0.15)
     start = TablePose(0.75, -0.35, 0.4)

@@ -8,7 +8,8 @@ T_wo(target) T_oh must have a collision-free arm solution; then the slide is int
 (object position linearly, yaw linearly, steps ≤ `step` m and ≤ `turn_step` rad) with the object
 moving rigidly with the hand, as the paper assumes, and IK is solved along it seeded from the
 previous step. A direction in which the push would tip the object over (friction at its base
-against the push at the pads' height) is not slid (`tips_over`). C_M is checked at every step:
+against the push at the pads' height) is not slid (`tips_over`), nor one across the axis of a
+body of revolution lying on its side dragged from above (it rolls under the pads, `rolls_under`). C_M is checked at every step:
 the arm solution exists and is continuous
 (every joint moves less than `max_joint_step` rad between steps), nothing collides except the
 hand with the object, and the object stays supported (its centre over the table). The finger
@@ -48,6 +49,7 @@ class SlideConfig:
     slip_allowance: float = 0.03  # m: the first target lies this much deeper in the region along the slide (measured shortfalls 1.4–3.8 cm over 30–40 cm slides)
     edge_clearance: float = 0.003  # m: ... but at least this far inside the region's edges
     distinct: float = 0.03  # m (+ 0.1 m per rad of yaw): a target this close to an avoided one is the same attempt (slides in physics end 1–3 cm from their target)
+    roll_across: float = 0.02  # m: a drag from above may move a body of revolution lying on its side this far across its axis (`rolls_under`)
 
 
 @dataclass(frozen=True)
@@ -165,6 +167,7 @@ class SlidePlanner:
         self._set_hands(hand_q)
         hold = self._hold(sides, arm_q, start)
         self._push_height = self.contact_height(sides)
+        self._pads = self.pad_points(sides)
         best: SlidePlan | None = None
         for target in sample_targets(start, region, self.config, rng, avoid):
             plan = self._slide(sides, arm_q, hold, start, target)
@@ -187,13 +190,19 @@ class SlidePlanner:
         self._set_hands(hand_q)
         hold = self._hold(sides, arm_q, start)
         self._push_height = self.contact_height(sides)
+        self._pads = self.pad_points(sides)
         return self._slide(sides, arm_q, hold, start, target, np.asarray(lag, dtype=float))
+
+    def pad_points(self, sides: Sequence[str]) -> np.ndarray:
+        """(k, 3) the object's points the pads touch (within 2 mm), world frame, at the query's state."""
+        points = [t.object_point for side in sides for t in self.query.fingertip_distances(side)
+                  if t.distance <= 2e-3 and np.all(np.isfinite(t.object_point))]
+        return np.asarray(points, dtype=float).reshape(-1, 3)
 
     def contact_height(self, sides: Sequence[str]) -> float:
         """Height above the table of the highest pad touching the object (where the push acts)."""
-        heights = [t.object_point[2] - self.scene.table.top_z for side in sides for t in self.query.fingertip_distances(side)
-                   if t.distance <= 2e-3 and np.all(np.isfinite(t.object_point))]
-        return float(max(heights)) if heights else float(self.scene.object.extents[2])
+        points = self.pad_points(sides)
+        return float(points[:, 2].max() - self.scene.table.top_z) if len(points) else float(self.scene.object.extents[2])
 
     def _set_hands(self, hand_q: dict[str, dict[str, float]]) -> None:
         for values in hand_q.values():
@@ -218,11 +227,40 @@ class SlidePlanner:
         leading = ahead > 1e-9
         return bool(np.any(self.scene.object.friction * push_height * ahead[leading] > 0.8 * -edges[leading, 2]))
 
+    def rolls_under(self, start: TablePose, target: TablePose, pads: np.ndarray) -> bool:
+        """Whether a drag toward `target` by pads touching the object at the world points `pads`
+        would roll it under them instead of sliding it: a body of revolution lying on its side
+        (`ObjectModel.roll_axis`) moves across its axis with the pads only when one of them pushes
+        it that way, on its side (its contact normal more than 45° from vertical, toward the
+        motion): it then rolls along ahead of the pad. Pads on its upper part drag it only by
+        friction, and about the axis the body meets no resistance but rolling: along the axis it
+        slides with them, across it it rolls under them and they run off its top (physics: a
+        0.88 kg bat dragged by pads 6–13° from its top 15 cm along and 14 cm across its axis moved
+        0.8 cm along and 9.6 cm across, and five such slides used up the plan's slides in physics
+        before the pulls from its far side were tried). True when the displacement across the
+        axis exceeds `roll_across` and no pad pushes it across."""
+        axis = self.scene.object.roll_axis
+        if axis is None or not len(pads):
+            return False
+        u = yaw_rotation(start.yaw)[:, axis]
+        move = np.array([target.x - start.x, target.y - start.y, 0.0])
+        across = move - (move @ u) * u
+        if np.linalg.norm(across) <= self.config.roll_across:
+            return False
+        radial = pads - np.array([start.x, start.y, self.centre_z])
+        radial -= np.outer(radial @ u, u)  # from the axis out to each pad, across it
+        on_side = radial[:, 2] < np.linalg.norm(radial, axis=1) * math.cos(math.pi / 4)
+        pushing = -radial @ across > 0.0  # its inward normal has a component along the motion
+        return not bool(np.any(on_side & pushing))
+
     def _slide(self, sides: Sequence[str], arm_q: dict[str, np.ndarray], hold: dict[str, Pose], start: TablePose, target: TablePose,
                lag: np.ndarray | None = None) -> SlidePlan:
         if self.tips_over(start, target, self._push_height):
             return SlidePlan(False, target, start, (start,), {s: np.asarray([arm_q[s]]) for s in sides}, 0.0,
                              "the object would tip over rather than slide in that direction")
+        if self.rolls_under(start, target, self._pads):
+            return SlidePlan(False, target, start, (start,), {s: np.asarray([arm_q[s]]) for s in sides}, 0.0,
+                             "the object would roll under the pads rather than slide in that direction")
         # the end pose first: cheap rejection of unreachable targets
         end_seeds = {s: arm_q[s] for s in sides}
         obj_end = _pose_matrix(target, self.centre_z)
