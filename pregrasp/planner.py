@@ -1140,19 +1140,29 @@ class _TrajectoryBuilder:
     def _press_palms(self, hands: Sequence[HandGrasp], names: Sequence[str], object_pose: TablePose) -> None:
         """Move each palm along its normal, into the object, by `palm_depth`: with two hands the
         palms squeeze the object between them (physics: finger servos alone press ~1–5 N per
-        digit, and the arms' soft distal joints give way ~7 mm, which drops a heavy box)."""
-        goal = {}
+        digit, and the arms' soft distal joints give way ~7 mm, which drops a heavy box). Where
+        an arm cannot reach that deep, both press with one multiple of the carrying force fewer,
+        down to the force that just carries the object (a 3.85 kg jug far right: the left palm
+        could not reach the depth of 3 multiples and lifted it pressing with fewer; the plan's physics check says whether it lifts)."""
         self._sync_query(object_pose)
-        for h in hands:
-            palm = self.query.palm_pose(h.side)
-            normal = -palm.rot[:, 1]  # palm frame y = −r, r the palm normal
-            depth = self.palm_depth(h.side, palm.pos + palm.rot @ self.p.grasps.palm_contact(h.side), normal, len(hands))
-            target = Pose(palm.pos + depth * normal, palm.rot)
-            result = arm_ik(self.robot, h.side).solve(target, seed=self._vector(self.robot.ik_joints(h.side)), max_iterations=40)
-            if not result.success:
-                raise PlanningFailure(f"the {h.side} palm cannot press the object")
-            goal.update(self._ik_joint_values(h.side, result.q))
-        self._straight("press palms", "close", names, goal)
+        palms = {h.side: self.query.palm_pose(h.side) for h in hands}
+        seeds = {h.side: self._vector(self.robot.ik_joints(h.side)) for h in hands}
+        safety = self.p.config.palm_force_safety
+        for multiple in sorted({safety, *range(math.floor(safety), 0, -1)} - {0}, reverse=True):
+            goal = {}
+            for h in hands:
+                palm = palms[h.side]
+                normal = -palm.rot[:, 1]  # palm frame y = −r, r the palm normal
+                depth = self.palm_depth(h.side, palm.pos + palm.rot @ self.p.grasps.palm_contact(h.side), normal, len(hands), multiple)
+                result = arm_ik(self.robot, h.side).solve(Pose(palm.pos + depth * normal, palm.rot), seed=seeds[h.side], max_iterations=40)
+                if not result.success:
+                    unreached = h.side
+                    break
+                goal.update(self._ik_joint_values(h.side, result.q))
+            else:
+                self._straight("press palms", "close", names, goal)
+                return
+        raise PlanningFailure(f"the {unreached} palm cannot press the object")
 
     def arm_compliance(self, side: str, point: np.ndarray, direction: np.ndarray) -> float:
         """The compliance (m/N) of the `side` arm's and wrist's position servos at `point` of its
@@ -1163,14 +1173,15 @@ class _TrajectoryBuilder:
         jac = self.query.point_jacobian(self.p.scene.model.body(self.robot.palm_body(side)).id, point, dofs)
         return float(direction @ jac @ np.diag([1.0 / self.p.servo_gains[j] for j in self.robot.ik_joints(side)]) @ jac.T @ direction)
 
-    def palm_depth(self, side: str, point: np.ndarray, normal: np.ndarray, palms: int) -> float:
+    def palm_depth(self, side: str, point: np.ndarray, normal: np.ndarray, palms: int, safety: float | None = None) -> float:
         """How far (m) a palm is commanded into the object (at least `palm_press`) so that its
         position servos press it with the force whose friction carries the object, times
-        `palm_force_safety`: F = s m g / (palms μ), μ the hand's friction, through the servos'
+        `safety` (default `palm_force_safety`): F = s m g / (palms μ), μ the hand's friction, through the servos'
         compliance along the palm normal at its contact point (`arm_compliance`) (physics: a
         1.5 kg book squeezed by two palms 1 cm deep, ~10 N each, slid out of them; 1.5 cm,
         ~19 N, lifted it at one pose; at others it still slid out: `palm_force_safety`)."""
-        force = self.p.config.palm_force_safety * self.p.scene.object.mass * GRAVITY / (palms * HAND_FRICTION)
+        safety = self.p.config.palm_force_safety if safety is None else safety
+        force = safety * self.p.scene.object.mass * GRAVITY / (palms * HAND_FRICTION)
         return max(self.p.config.palm_press, force * self.arm_compliance(side, point, normal))
 
     def _wrist_locked_ik(self, side: str, q: np.ndarray):
