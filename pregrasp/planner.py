@@ -1142,8 +1142,9 @@ class _TrajectoryBuilder:
         palms squeeze the object between them (physics: finger servos alone press ~1–5 N per
         digit, and the arms' soft distal joints give way ~7 mm, which drops a heavy box). Where
         an arm cannot reach that deep, both press with one multiple of the carrying force fewer,
-        down to the force that just carries the object (a 3.85 kg jug far right: the left palm
-        could not reach the depth of 3 multiples and lifted it pressing with fewer; the plan's physics check says whether it lifts)."""
+        down to the force that just carries the object; the plan's physics check says whether
+        that lifts it (a 3.85 kg jug far right: the left palm could not reach the depth of 3
+        multiples, and pressing with fewer the jug was lifted and held)."""
         self._sync_query(object_pose)
         palms = {h.side: self.query.palm_pose(h.side) for h in hands}
         seeds = {h.side: self._vector(self.robot.ik_joints(h.side)) for h in hands}

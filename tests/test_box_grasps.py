@@ -95,6 +95,37 @@ def test_palms_press_with_the_force_that_carries_the_weight(db):
     assert 0.011 < depths["dictionary"] < 0.03
 
 
+def test_palms_that_cannot_reach_the_asked_depth_press_with_fewer_multiples(db):
+    """Asked to squeeze a 1.5 kg book with 150 times its carrying force (~1 m deep through the
+    servos' compliance: out of the arms' reach), both palms press with the largest multiple they
+    both reach: each palm is commanded that multiple's `palm_depth` into the book, the same
+    multiple for both, fewer than 150."""
+    scene = scene_for(load_library_object("dictionary"))
+    planner = Planner(scene, db, PlannerConfig(physics_check=False, palm_force_safety=150.0))
+    planner.query.set_configuration(planner.home, BOOK_STRAIGHT)
+    grasp = planner.grasps.search(template_from_grasp_type(db.grasp_types["two_handed_side_grasp"]), BOOK_STRAIGHT)
+    assert grasp.success, grasp.reason
+    builder = _TrajectoryBuilder(planner, 0)
+    for h in grasp.hands:
+        builder.state.update(builder._ik_joint_values(h.side, h.arm_q))
+    builder._sync_query(BOOK_STRAIGHT)
+    palms = {h.side: planner.query.palm_pose(h.side) for h in grasp.hands}
+    depths = {s: {m: builder.palm_depth(s, p.pos + p.rot @ planner.grasps.palm_contact(s), -p.rot[:, 1], 2, m)
+                  for m in range(1, 151)} for s, p in palms.items()}
+    builder._press_palms(grasp.hands, builder._joints(list(palms)), BOOK_STRAIGHT)
+    press = builder.phases[-1]
+    assert press.name == "press palms"
+    builder.state.update(zip(press.trajectory.joint_names, press.trajectory.end))
+    builder._sync_query(BOOK_STRAIGHT)
+    multiples = []
+    for s, p in palms.items():
+        moved = float((planner.query.palm_pose(s).pos - p.pos) @ -p.rot[:, 1])
+        multiple = min(depths[s], key=lambda m: abs(depths[s][m] - moved))
+        assert moved == pytest.approx(depths[s][multiple], abs=2e-3)  # IK to 1 mm-ish
+        multiples.append(multiple)
+    assert 1 < multiples[0] == multiples[1] < 150  # 70 on this arm
+
+
 def test_an_unbounded_push_does_not_break_the_weight_check():
     scene = scene_for(load_library_object("food_container"))
     query = SceneQuery(scene)
