@@ -91,7 +91,7 @@ class PlannerConfig:
     # two palms squeeze with this multiple of the force whose friction carries the object (`palm_depth`):
     # the fingers' pads take part of the press, a palm touches a face at one point, and the arms give
     # under the lift (a 1.5 kg book at 2x: 12 N on the right hand, it rose 3.3 cm of 15 and slid out;
-    # at 3x: 18 N, lifted 13 cm; Table 2, 18 poses: the book confirmed at 12 -> 17, the food container 17 -> 17)
+    # at 3x: 24 N, lifted 13 cm and held; Table 2, 18 poses: the book confirmed at 12 -> 17, the food container 17 -> 17)
     palm_force_safety: float = 3.0
     arm_speed: float = 0.5  # free and approach motions at this fraction of the joint velocity limits (the servos lag v × damping / kp and saturate)
     press: float = 0.2  # rad: slide fingers commanded past contact into the object so that they press while dragging
