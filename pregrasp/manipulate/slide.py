@@ -255,20 +255,20 @@ class SlidePlanner:
 
     def _slide(self, sides: Sequence[str], arm_q: dict[str, np.ndarray], hold: dict[str, Pose], start: TablePose, target: TablePose,
                lag: np.ndarray | None = None) -> SlidePlan:
+        def refused(reason: str) -> SlidePlan:
+            return SlidePlan(False, target, start, (start,), {s: np.asarray([arm_q[s]]) for s in sides}, 0.0, reason)
+
         if self.tips_over(start, target, self._push_height):
-            return SlidePlan(False, target, start, (start,), {s: np.asarray([arm_q[s]]) for s in sides}, 0.0,
-                             "the object would tip over rather than slide in that direction")
+            return refused("the object would tip over rather than slide in that direction")
         if self.rolls_under(start, target, self._pads):
-            return SlidePlan(False, target, start, (start,), {s: np.asarray([arm_q[s]]) for s in sides}, 0.0,
-                             "the object would roll under the pads rather than slide in that direction")
+            return refused("the object would roll under the pads rather than slide in that direction")
         # the end pose first: cheap rejection of unreachable targets
         end_seeds = {s: arm_q[s] for s in sides}
         obj_end = _pose_matrix(target, self.centre_z)
         for side in sides:
             end = self._ik[side].solve(obj_end.compose(hold[side]), seed=arm_q[side])
             if not end.success:
-                return SlidePlan(False, target, start, (start,), {s: np.asarray([arm_q[s]]) for s in sides}, 0.0,
-                                 "the hand cannot reach the object's end pose")
+                return refused("the hand cannot reach the object's end pose")
             end_seeds[side] = end.q
         poses = interpolate(start, target, self.config.step, self.config.turn_step)
         lag = np.zeros(2) if lag is None else lag
