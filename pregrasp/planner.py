@@ -1149,7 +1149,7 @@ class _TrajectoryBuilder:
         palms = {h.side: self.query.palm_pose(h.side) for h in hands}
         seeds = {h.side: self._vector(self.robot.ik_joints(h.side)) for h in hands}
         safety = self.p.config.palm_force_safety
-        for multiple in sorted({safety, *range(math.floor(safety), 0, -1)} - {0}, reverse=True):
+        for multiple in (safety, *range(math.ceil(safety) - 1, 0, -1)):  # e.g. 3, 2, 1
             goal = {}
             for h in hands:
                 palm = palms[h.side]

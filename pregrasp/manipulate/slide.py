@@ -164,10 +164,7 @@ class SlidePlanner:
              region: RegionBounds, rng: np.random.Generator, avoid: Sequence[TablePose] = ()) -> SlidePlan:
         """The first valid slide into `region` toward a target not near `avoid` (module
         docstring); the best partial one otherwise."""
-        self._set_hands(hand_q)
-        hold = self._hold(sides, arm_q, start)
-        self._push_height = self.contact_height(sides)
-        self._pads = self.pad_points(sides)
+        hold = self._grip(sides, arm_q, hand_q, start)
         best: SlidePlan | None = None
         for target in sample_targets(start, region, self.config, rng, avoid):
             plan = self._slide(sides, arm_q, hold, start, target)
@@ -187,10 +184,7 @@ class SlidePlanner:
         past its goal by the shortfall that physics predicts): the support check then applies to
         the object where it is expected, the kinematic pose minus the lag, grown linearly along
         the path (the shortfall grows with the distance dragged)."""
-        self._set_hands(hand_q)
-        hold = self._hold(sides, arm_q, start)
-        self._push_height = self.contact_height(sides)
-        self._pads = self.pad_points(sides)
+        hold = self._grip(sides, arm_q, hand_q, start)
         return self._slide(sides, arm_q, hold, start, target, np.asarray(lag, dtype=float))
 
     def pad_points(self, sides: Sequence[str]) -> np.ndarray:
@@ -201,8 +195,20 @@ class SlidePlanner:
 
     def contact_height(self, sides: Sequence[str]) -> float:
         """Height above the table of the highest pad touching the object (where the push acts)."""
-        points = self.pad_points(sides)
-        return float(points[:, 2].max() - self.scene.table.top_z) if len(points) else float(self.scene.object.extents[2])
+        return self._height(self.pad_points(sides))
+
+    def _height(self, pads: np.ndarray) -> float:
+        return float(pads[:, 2].max() - self.scene.table.top_z) if len(pads) else float(self.scene.object.extents[2])
+
+    def _grip(self, sides: Sequence[str], arm_q: dict[str, np.ndarray], hand_q: dict[str, dict[str, float]],
+              start: TablePose) -> dict[str, Pose]:
+        """The hands at their contact pose on the object at `start`: T_oh per hand (`_hold`), and
+        the pads touching there (`_pads`) with the height of the push (`_push_height`)."""
+        self._set_hands(hand_q)
+        hold = self._hold(sides, arm_q, start)
+        self._pads = self.pad_points(sides)
+        self._push_height = self._height(self._pads)
+        return hold
 
     def _set_hands(self, hand_q: dict[str, dict[str, float]]) -> None:
         for values in hand_q.values():
