@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from pregrasp.grasp.search import _chords, _exit_shift, _inside_shifts, _part_planes, template_from_grasp_type
+from pregrasp.grasp.search import GraspSearch, _chords, _exit_shift, _inside_shifts, _part_planes, template_from_grasp_type
 from pregrasp.knowledge.loader import load_database
 from pregrasp.planner import Planner
 from pregrasp.world.objects import load_library_object
@@ -118,3 +118,23 @@ def test_the_lying_bat_is_wrapped_first_and_lifted_in_physics(bat_planner):
     parts = {c.part for c in result.contacts}
     assert "palm" in parts
     assert any(c.part != "palm" and c.point[2] < axis_z - 0.005 for c in result.contacts)  # fingers below its middle
+
+
+def test_a_search_at_the_same_pose_again_reuses_its_candidates_and_finds_the_same_grasp(bat_planner, monkeypatch):
+    """The planner searches a slide's goal by kinematics, then again with physics checks: the
+    candidate palm poses (pure geometry) are kept per side, template, pose and density, so the
+    second search computes none, and it finds the same grasp; another pose computes its own."""
+    search = GraspSearch(bat_planner.query, bat_planner.grasps.config)
+    made = []
+    candidates = search.candidates
+    monkeypatch.setattr(search, "candidates", lambda *args: made.append(args[2]) or candidates(*args))
+    template = template_from_grasp_type(load_database().grasp_types["top_grasp"])
+    first = search.search(template, BAT_IN_FRONT)
+    assert first.success and made == [BAT_IN_FRONT]
+    again = search.search(template, BAT_IN_FRONT)
+    assert made == [BAT_IN_FRONT]
+    assert again.candidates == first.candidates and again.epsilon == first.epsilon
+    assert np.array_equal(again.hands[0].arm_q, first.hands[0].arm_q)
+    moved = TablePose(BAT_IN_FRONT.x + 0.02, BAT_IN_FRONT.y, BAT_IN_FRONT.yaw)
+    search.search(template, moved)
+    assert made == [BAT_IN_FRONT, moved]

@@ -163,6 +163,7 @@ def palm_squeeze(template: GraspTemplate) -> bool:
 
 ARMS_CANNOT_LIFT = "cannot lift (IK)"  # a validation's verdict on the arm poses by kinematics alone (`GraspSearch._evaluate`)
 CHECKS_USED_UP = "physics check budget used up"  # a validation that can check no more grasps: the search ends (`GraspSearch.search`)
+KEPT_CANDIDATE_LISTS = 64  # candidate lists a search keeps (`GraspSearch._kept_candidates`): a few plans' poses, a few MB
 
 
 def _distinct(poses: Sequence[Pose]) -> list[Pose]:
@@ -203,16 +204,27 @@ def _part_planes(parts: Sequence, rot: np.ndarray, centre: np.ndarray) -> _Polyt
 def _line_intervals(parts: _Polytopes, points: np.ndarray, d: np.ndarray, radii: np.ndarray | float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """Where the lines p + t·d (one per row of `points`) run inside each polytope grown by
     `radii`: A(p + t d) + b ≤ r for every face, an interval [lo, hi] of t per line and polytope,
-    arrays (points, polytopes) (lo > hi: the line misses it)."""
+    arrays (points, polytopes) (lo > hi: the line misses it). With s = A p + b − r and a = A d
+    (one per face, the lines share d): t ≤ −s/a on the faces the lines leave through (a > 0),
+    t ≥ −s/a on those they enter through (a < 0), and s ≤ 0 on the faces parallel to them."""
     normals, offsets = parts.planes[:, :3], parts.planes[:, 3]
-    s = points @ normals.T + offsets[None, :] - np.broadcast_to(np.asarray(radii, dtype=float), (len(points),))[:, None]
-    a = np.broadcast_to(normals @ d, s.shape)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = -s / a
-        hi = np.minimum.reduceat(np.where(a > 1e-12, t, math.inf), parts.starts, axis=1)
-        lo = np.maximum.reduceat(np.where(a < -1e-12, t, -math.inf), parts.starts, axis=1)
-    outside = np.logical_or.reduceat((np.abs(a) <= 1e-12) & (s > 0.0), parts.starts, axis=1)
-    return np.where(outside, math.inf, lo), np.where(outside, -math.inf, hi)
+    a = normals @ d
+    leave, enter = a > 1e-12, a < -1e-12
+    with np.errstate(divide="ignore"):
+        slope = np.where(leave | enter, -1.0 / a, 0.0)
+    r = np.broadcast_to(np.asarray(radii, dtype=float), (len(points),))
+    s = points @ normals.T + (offsets[None, :] - r[:, None])
+    t = s * slope  # (points, faces), one product: the faces' masks are added as 0 or ±inf
+    hi = np.minimum.reduceat(t + np.where(leave, 0.0, math.inf), parts.starts, axis=1)
+    lo = np.maximum.reduceat(t + np.where(enter, 0.0, -math.inf), parts.starts, axis=1)
+    parallel = np.flatnonzero(~(leave | enter))
+    if len(parallel):
+        owner = np.searchsorted(parts.starts, parallel, side="right") - 1
+        outside = np.zeros(lo.shape, dtype=bool)
+        for face, k in zip(parallel, owner):
+            outside[:, k] |= s[:, face] > 0.0
+        lo, hi = np.where(outside, math.inf, lo), np.where(outside, -math.inf, hi)
+    return lo, hi
 
 
 def _chords(parts: _Polytopes, centre: np.ndarray, n: np.ndarray, lateral: Sequence[tuple[np.ndarray, tuple[float, float]]]) -> dict[tuple[float, float], tuple[float, float]]:
@@ -281,6 +293,7 @@ class GraspSearch:
         vertical = normals[np.abs(normals[:, 2]) < 0.1] * np.array([1.0, 1.0, 0.0])
         self._vertical_faces = vertical / np.linalg.norm(vertical, axis=1, keepdims=True) if len(vertical) else vertical
         self._placed: dict[str, tuple[np.ndarray, ...]] = {}  # per arm, its last collision-free grasp pose in this search
+        self._candidate_lists: dict[tuple, tuple[Pose, ...]] = {}  # `_kept_candidates`, oldest first
 
     def _reject(self, why: str) -> None:
         self.rejections[why] = self.rejections.get(why, 0) + 1
@@ -872,7 +885,7 @@ class GraspSearch:
         lead = template.hands[0]
         mirror = self._side_normals(template.approach[lead], object_pose)[0]  # the lead's side: what the hands are mirrored across
         for density in range(1, self.config.refinements + 2):
-            per_hand = {side: self.candidates(side, template, object_pose, density) for side in template.hands}
+            per_hand = {side: self._kept_candidates(side, template, object_pose, density) for side in template.hands}
             if not all(per_hand.values()):
                 continue  # a hand without a palm pose at this density: no grasp of the template
             for i, palm in enumerate(per_hand[lead]):
@@ -893,6 +906,20 @@ class GraspSearch:
                     eps, contacts, hands = result
                     return GraspResult(True, template.name, tuple(hands), contacts, eps, tried, "", time.perf_counter() - started)
         return GraspResult(False, template.name, (), (), 0.0, tried, f"no stable grasp among {tried} candidates", time.perf_counter() - started)
+
+    def _kept_candidates(self, side: str, template: GraspTemplate, object_pose: TablePose, density: int) -> tuple[Pose, ...]:
+        """`candidates`, kept for the last `KEPT_CANDIDATE_LISTS` (side, template name, object pose,
+        density): they are pure geometry, and a planner searches the same pose more than once (by
+        kinematics alone at a slide's goal, then with physics checks once the slide has been
+        played; a jug's 26 candidate lists took 39 s of a 70 s plan)."""
+        key = (side, template.name, object_pose, density, self.config)
+        kept = self._candidate_lists.pop(key, None)
+        if kept is None:
+            kept = tuple(self.candidates(side, template, object_pose, density))
+        self._candidate_lists[key] = kept  # the most recently used last
+        if len(self._candidate_lists) > KEPT_CANDIDATE_LISTS:
+            self._candidate_lists.pop(next(iter(self._candidate_lists)))
+        return kept
 
     def _mirror_palm(self, palm: Pose, object_pose: TablePose, normal: np.ndarray) -> Pose:
         """The other hand's palm pose, mirrored through the vertical plane through the object's
