@@ -83,8 +83,10 @@ class PlannerConfig:
     dt: float = 0.01  # s, trajectory sampling
     lift_height: float = 0.15  # m
     retreat: float = 0.06  # m, palm back from the object after the slide
-    slide_speed: float = 0.05  # m/s of the object during the slide
-    lift_speed: float = 0.05  # m/s of the palms during the lift
+    # the slide and the lift at 10 cm/s: at 5 cm/s the same plans (32 Table 2 trials slid at both,
+    # all with the same plan and physics verdicts; 11 plans lifted at both) simulated 12 % and 8 % longer
+    slide_speed: float = 0.1  # m/s of the object during the slide
+    lift_speed: float = 0.1  # m/s of the palms during the lift
     squeeze: float = 0.2  # rad: grasp fingers commanded past contact along their closing direction so the servos grip
     palm_press: float = 0.01  # m: with two hands, the palms are commanded at least this far into the object along their normals
     press_force_safety: float = 2.0  # dragging pads press with this multiple of the normal force that just does the job
@@ -107,7 +109,7 @@ class PlannerConfig:
     physics_hold_s: float = 2.0  # s the check holds the object after the lift: as long as the judge does (a stapler held 0.5 s slid out during the judge's 2 s)
     physics_slides: int = 6  # slides executed in physics per plan at most (with `physics_check`)
     slide_corrections: int = 2  # a slide that falls short in physics is aimed past its target by the shortfall this often
-    slide_rest_s: float = 2.0  # s a slide played in physics goes on after the retreat, the hand still, so its landing is where the object rests
+    slide_rest_s: float = 2.0  # s a slide played in physics goes on after the retreat at most, the hand still, until the object rests there (`StillObject`)
     # the other categories tried after the classified one's templates fail, best fitting first
     # (`Planner._categories`): each gets its share of the count budgets above, the first 2/3
     # (1200 candidates, 8 checks, 4 slides: found plans of a ruler used 7 physics checks, of a CD
@@ -535,7 +537,7 @@ class Planner:
         """Execute the plan's slide phases (`_TrajectoryBuilder.slide_phases`) in physics, with
         the object at `start_pose`, as `pregrasp.sim` will (from the end of the first slide's free
         approach, `_play_slides`): (whether the last slide ended in `region` the way the judge
-        reads it — centre inside, still on the table —, where the object rests `slide_rest_s`
+        reads it — centre inside, still on the table —, where the object comes to rest within `slide_rest_s`
         after the hand's retreat). Raises `PlanningFailure` when the object no
         longer lies upright on the table.
         The kinematic slide assumes the object moves rigidly with the hand; in physics the pads
@@ -578,7 +580,7 @@ class Planner:
             initial.update(zip(p.trajectory.joint_names, map(float, p.trajectory.end)))
         phases = [Phase(p.name, p.kind, p.trajectory) for p in builder.phases[builder.first_contact_phase:]]
         return self._timed("pregrasp", execute, self.scene, phases, np.array([initial[n] for n in self._names]), start_pose,
-                           hold_s=self.config.slide_rest_s, disturbance=None,
+                           hold_s=self.config.slide_rest_s, hold_until_still=True, disturbance=None,
                            cache=self._physics_states)  # a slide aimed anew begins with the same approach and press
 
     def _landed(self, start_pose: TablePose, performed: Sequence[Performed], adapted: AdaptedPreshape, current: TablePose,
@@ -854,10 +856,18 @@ class _TrajectoryBuilder:
         """A straight joint-space move, time-parametrised within the limits."""
         start = self._vector(names)
         end = self._vector(names, goal)
+        self._append(name, kind, time_parametrize(np.stack([start, end]), tuple(names), *self._motion_limits(names), self.dt), object_moves)
+
+    def _motion_limits(self, names: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
+        """Per joint, the velocity and acceleration limits of free and approach motions: `arm_speed`
+        s of the joint limits (accelerations s²), velocities at most what the joint's servo can
+        follow (`_servo_speed_limits`). Per joint, so that a joint the servo slows does not slow
+        the others, nor their accelerations (a path slowed as a whole by the slowest servo's
+        ratio 0.2 had 0.2 rad/s² left: a CD's 5-waypoint move to the grasp took 14.5 s, 7.5 s
+        with these limits)."""
         speed = self.p.config.arm_speed
         vmax = np.minimum(speed * velocity_limits(self.robot, names), self._servo_limits(names))
-        traj = time_parametrize(np.stack([start, end]), tuple(names), vmax, speed**2 * acceleration_limits(self.robot, names), self.dt)
-        self._append(name, kind, traj, object_moves)
+        return vmax, speed**2 * acceleration_limits(self.robot, names)
 
     def _planned(self, name: str, kind: str, names: Sequence[str], goal: Mapping[str, float], object_pose: TablePose, allow=()) -> None:
         """A collision-free motion by RRT-Connect (straight when the segment is free). When the
@@ -892,25 +902,15 @@ class _TrajectoryBuilder:
         self._sync_query(object_pose)
         start = self._vector(names)
         end = self._vector(names, goal)
+        vmax, amax = self._motion_limits(names)
         result = plan_motion(self.query, names, start, end, allow_object=allow, seed=self.seed, time_limit=self.p.config.motion_time_s,
-                             max_checks=self.p.config.motion_checks, dt=self.dt)
+                             max_checks=self.p.config.motion_checks, dt=self.dt, vmax=vmax, amax=amax)
         if not result.success:
             raise PlanningFailure(f"no collision-free arm motion for '{name}': {result.reason}")
-        # slowed so that no joint outruns its servo (the planner times paths at the joint limits)
-        limits = velocity_limits(self.robot, names)
-        speed = min(self.p.config.arm_speed, float(np.min(self._servo_limits(names) / limits)))
-        self._append(name, kind, self._slowed(result.trajectory, speed))
+        self._append(name, kind, result.trajectory)
 
     def _servo_limits(self, names: Sequence[str]) -> np.ndarray:
         return np.array([self.servo_speed.get(n, np.inf) for n in names])
-
-    def _slowed(self, trajectory: JointTrajectory, speed: float) -> JointTrajectory:
-        """The same path, every velocity scaled by `speed` (accelerations by its square)."""
-        if speed >= 1.0 or trajectory.n_samples < 2:
-            return trajectory
-        n = max(1, int(np.ceil(trajectory.duration / speed / self.dt)))
-        times = trajectory.start_time + np.minimum(np.arange(n + 1) * self.dt * speed, trajectory.duration)
-        return JointTrajectory.from_samples(trajectory.joint_names, trajectory.at(times), self.dt)
 
     def _through(self, name: str, kind: str, names: Sequence[str], waypoints: np.ndarray, step_time: float, object_moves: bool) -> None:
         """Constant-rate motion through dense waypoints (a slide or a lift): each step takes at

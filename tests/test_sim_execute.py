@@ -9,7 +9,7 @@ import pytest
 
 from pregrasp.errors import PlanError, PregraspInputError
 from pregrasp.motion.trajectory import JointTrajectory
-from pregrasp.sim.execute import RECORD_DT, Disturbance, Phase, execute, max_window_change, validate_plan
+from pregrasp.sim.execute import RECORD_DT, Disturbance, Phase, StillObject, execute, max_window_change, validate_plan
 from pregrasp.sim.judge import judge
 from pregrasp.world.kinematics import SceneQuery
 from tests import sim_fixtures
@@ -150,6 +150,36 @@ def test_a_watch_ends_the_execution_at_the_sample_it_fires_on():
     assert np.array_equal(cut.palm_pose, full.phases[-1].palm_pose[:6])
     assert record.hold.sim_s == 0.0 and record.disturbances == ()
     assert set(seen) == {p.name for p in plan.phases if p.trajectory.duration > 0}
+
+
+def test_a_hold_until_still_ends_once_the_object_rests_where_a_whole_hold_leaves_it():
+    """`hold_until_still` (the planner's slides in physics: where the object comes to rest): the
+    hand closes in the air above the stapler, which lies still all along, so the hold ends after
+    `StillObject`'s 0.2 s window, at the same pose as a whole 2 s hold (the air record's); asked
+    beside a disturbance test, which starts from the end of a whole hold, it is refused."""
+    scene = sim_fixtures.stapler_scene()
+    plan = sim_fixtures.air_plan()
+    full = sim_fixtures.air_record()
+    assert full.hold.sim_s == pytest.approx(2.0)
+    record = execute(scene, plan.phases, plan.initial_q, plan.object_pose, hold_s=2.0, hold_until_still=True, disturbance=None)
+    assert record.hold.sim_s == pytest.approx(StillObject().window_s, abs=1.5 * RECORD_DT)
+    assert record.stopped_after is None
+    assert np.allclose(record.hold.object_final, full.hold.object_final, atol=1e-5)
+    with pytest.raises(PlanError, match="hold_until_still"):
+        execute(scene, plan.phases, plan.initial_q, plan.object_pose, hold_until_still=True)
+
+
+def test_still_object_waits_for_a_window_without_motion():
+    """`StillObject` on hand-made samples 10 ms apart: a pose creeping 1.5 mm/s is not still, one
+    turning 2°/s is not, one that has stopped is once a whole 0.2 s window lies behind it."""
+    def poses(step, turn=0.0):
+        return [np.array([0.5 + k * step, 0.0, 0.8, math.cos(k * turn / 2), 0.0, 0.0, math.sin(k * turn / 2)]) for k in range(40)]
+
+    creeping, turning, still = poses(1.5e-5), poses(0.0, math.radians(0.02)), poses(0.0)
+    for samples, expected in ((creeping, None), (turning, None), (still, 20)):
+        watch = StillObject()
+        verdicts = [watch("hold", p, p) for p in samples]
+        assert (verdicts.index(True) if True in verdicts else None) == expected
 
 
 # --------------------------------------------------------------------------------------------

@@ -10,7 +10,8 @@ joints. Execution (`execute`):
    keep their last command. Actuators are mapped by their target joint; the fingers' coupled
    distal joints (Shadow Hand J0, driven by J1 through a tendon) have no actuator, so their
    values in a trajectory are ignored. Commands are clamped to the actuators' ranges;
-3. a hold of `hold_s` with the last command;
+3. a hold of `hold_s` with the last command (with `hold_until_still`, it ends early once the
+   object has come to rest: `StillObject`);
 4. optionally the disturbance test: from the state at the end of the hold, push the object
    with `factor` × its weight along ±x, ±y, ±z, one at a time, for `push_s`, then `relax_s`
    with no push. The state is **restored** before each push, so the six trials are
@@ -73,6 +74,28 @@ Watch = Callable[[str, np.ndarray, np.ndarray], bool]
 """Called at every recorded sample with the phase name, the object's pose (7,) and the acting
 palm's (7,); True ends the execution at that sample, as `Stop` does after a phase (e.g. a lift
 in which the object has fallen too far behind the palm to end high enough)."""
+
+@dataclass
+class StillObject:
+    """A `Watch` for a hold that only waits for the object to come to rest (e.g. where a slide
+    leaves it): True once, over the last `window_s`, the object's centre moved less than
+    `move_m` and its frame turned less than `turn_rad` (defaults: below 1 mm/s and 1°/s over
+    0.2 s, so it drifts less than 2 mm in the 2 s of a full hold). Stateful: one per execution."""
+
+    window_s: float = 0.2
+    move_m: float = 2e-4
+    turn_rad: float = math.radians(0.2)
+    _poses: list[np.ndarray] = field(default_factory=list)
+
+    def __call__(self, name: str, obj: np.ndarray, palm: np.ndarray) -> bool:
+        self._poses.append(np.array(obj, dtype=float))
+        n = round(self.window_s / RECORD_DT)
+        if len(self._poses) <= n:
+            return False
+        old, new = self._poses[-1 - n], self._poses[-1]
+        turn = 2.0 * math.acos(min(1.0, abs(float(np.dot(old[3:], new[3:])))))
+        return float(np.linalg.norm(new[:3] - old[:3])) < self.move_m and turn < self.turn_rad
+
 
 Observer = Callable[[str, mujoco.MjData], None]
 """Called with the phase name and the live `MjData` at every recorded sample (e.g. to film it);
@@ -592,13 +615,15 @@ def execute(
     stop: Stop | None = None,
     watch: Watch | None = None,
     cache: StateCache | None = None,
+    hold_until_still: bool = False,
 ) -> ExecutionRecord:
     """Execute `phases` open-loop from `initial_q` (all scene joints, `scene.joint_names` order)
     with the object at `object_pose`; see the module docstring. `disturbance=None` skips the
     push test; `observer` sees every recorded sample (not the pushes); `replan` may replace the
     rest of the plan after any phase (closed loop; its phases are validated the same way from
     the current command); `stop` may end the execution after any phase (`Stop`), `watch` at
-    any recorded sample (`Watch`); `cache`
+    any recorded sample (`Watch`); `hold_until_still` ends the hold once the object is at rest
+    (`StillObject`; not with a disturbance test, which starts from the end of the hold); `cache`
     resumes from the state after the longest prefix of settle and phases it holds, and keeps the
     new states (`StateCache`; ignored with an `observer` or a `replan`). Raises `PlanError` for a
     plan that cannot run, before stepping anything."""
@@ -608,6 +633,8 @@ def execute(
     for label, value in (("settle_s", settle_s), ("hold_s", hold_s)):
         if not (math.isfinite(value) and 0.0 <= value <= 60.0):
             raise PlanError(f"{label} must be between 0 and 60 s, not {value}")
+    if hold_until_still and disturbance is not None:
+        raise PlanError("hold_until_still ends the hold early: the disturbance test needs the whole hold")
     if isinstance(object_pose, TablePose):
         object_qpos = scene.object_pose_qpos(object_pose)
     else:
@@ -672,7 +699,8 @@ def execute(
             if rest is not None:
                 queue = queue[:k] + list(validate_plan(scene, rest, runner.command)) if rest else queue[:k]
     last_side = queue[-1].side
-    hold = runner.run("hold", "hold", last_side, round(hold_s / dt))
+    hold = runner.run("hold", "hold", last_side, round(hold_s / dt), watch=StillObject() if hold_until_still else None)
+    runner.watched = False
     sim_s = float(runner.data.time)
     wall_s = time.perf_counter() - wall
 
