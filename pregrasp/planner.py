@@ -83,9 +83,11 @@ class PlannerConfig:
     dt: float = 0.01  # s, trajectory sampling
     lift_height: float = 0.15  # m
     retreat: float = 0.06  # m, palm back from the object after the slide
-    # the slide and the lift at 10 cm/s: at 5 cm/s the same plans (32 Table 2 trials slid at both,
-    # all with the same plan and physics verdicts; 11 plans lifted at both) simulated 12 % and 8 % longer
-    slide_speed: float = 0.1  # m/s of the object during the slide
+    # the lift at 10 cm/s: at 5 cm/s the same plans (11 Table 2 plans lifted at both) simulated 8 %
+    # longer. The slide stays at 5 cm/s: at 10 cm/s (12 % less simulated) a bat released from its
+    # drag rolled on 2.4 cm while the arm moved to the grasp, and the grasp re-planned after the
+    # retreat closed on air (Table 2 bat 4 and 5; a ruler at pose 4 ended its slide outside the band)
+    slide_speed: float = 0.05  # m/s of the object during the slide
     lift_speed: float = 0.1  # m/s of the palms during the lift
     squeeze: float = 0.2  # rad: grasp fingers commanded past contact along their closing direction so the servos grip
     palm_press: float = 0.01  # m: with two hands, the palms are commanded at least this far into the object along their normals
