@@ -865,7 +865,7 @@ class _TrajectoryBuilder:
         s of the joint limits (accelerations s²), velocities at most what the joint's servo can
         follow (`_servo_speed_limits`). Per joint, so that a joint the servo slows does not slow
         the others, nor their accelerations (a path slowed as a whole by the slowest servo's
-        ratio 0.2 had 0.2 rad/s² left: a CD's 5-waypoint move to the grasp took 14.5 s, 7.5 s
+        ratio 0.2 had 0.2 rad/s² left: a CD's 5-waypoint move to the grasp took 14.5 s, 6.6 s
         with these limits)."""
         speed = self.p.config.arm_speed
         vmax = np.minimum(speed * velocity_limits(self.robot, names), self._servo_limits(names))

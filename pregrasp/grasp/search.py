@@ -163,7 +163,7 @@ def palm_squeeze(template: GraspTemplate) -> bool:
 
 ARMS_CANNOT_LIFT = "cannot lift (IK)"  # a validation's verdict on the arm poses by kinematics alone (`GraspSearch._evaluate`)
 CHECKS_USED_UP = "physics check budget used up"  # a validation that can check no more grasps: the search ends (`GraspSearch.search`)
-KEPT_CANDIDATE_LISTS = 64  # candidate lists a search keeps (`GraspSearch._kept_candidates`): a few plans' poses, a few MB
+KEPT_CANDIDATE_LISTS = 64  # candidate lists a search keeps (`GraspSearch._kept_candidates`): the poses of a plan and the next
 
 
 def _distinct(poses: Sequence[Pose]) -> list[Pose]:

@@ -93,8 +93,7 @@ class StillObject:
         if len(self._poses) <= n:
             return False
         old, new = self._poses[-1 - n], self._poses[-1]
-        turn = 2.0 * math.acos(min(1.0, abs(float(np.dot(old[3:], new[3:])))))
-        return float(np.linalg.norm(new[:3] - old[:3])) < self.move_m and turn < self.turn_rad
+        return float(np.linalg.norm(new[:3] - old[:3])) < self.move_m and _rotation_angle(old[3:], new[3:]) < self.turn_rad
 
 
 Observer = Callable[[str, mujoco.MjData], None]
@@ -700,7 +699,6 @@ def execute(
                 queue = queue[:k] + list(validate_plan(scene, rest, runner.command)) if rest else queue[:k]
     last_side = queue[-1].side
     hold = runner.run("hold", "hold", last_side, round(hold_s / dt), watch=StillObject() if hold_until_still else None)
-    runner.watched = False
     sim_s = float(runner.data.time)
     wall_s = time.perf_counter() - wall
 
