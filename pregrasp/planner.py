@@ -111,7 +111,7 @@ class PlannerConfig:
     physics_hold_s: float = 2.0  # s the check holds the object after the lift: as long as the judge does (a stapler held 0.5 s slid out during the judge's 2 s)
     physics_slides: int = 6  # slides executed in physics per plan at most (with `physics_check`)
     slide_corrections: int = 2  # a slide that falls short in physics is aimed past its target by the shortfall this often
-    slide_rest_s: float = 2.0  # s a slide played in physics goes on after the retreat at most, the hand still, until the object rests there (`StillObject`)
+    slide_rest_s: float = 2.0  # s a slide played in physics goes on after the retreat at most, the hand still, until the object rests there (`StillObject`); the closed loop waits as long at most before it re-plans
     # the other categories tried after the classified one's templates fail, best fitting first
     # (`Planner._categories`): each gets its share of the count budgets above, the first 2/3
     # (1200 candidates, 8 checks, 4 slides: found plans of a ruler used 7 physics checks, of a CD

@@ -169,6 +169,23 @@ def test_a_hold_until_still_ends_once_the_object_rests_where_a_whole_hold_leaves
         execute(scene, plan.phases, plan.initial_q, plan.object_pose, hold_until_still=True)
 
 
+def test_a_rest_phase_ends_once_the_object_is_still_and_the_plan_goes_on():
+    """A "rest" phase (the closed loop's wait after a slide) ends after `StillObject`'s window
+    when the object lies still, not after its 2 s, and unlike a `watch` the execution goes on:
+    every later phase and the whole hold run."""
+    scene = sim_fixtures.stapler_scene()
+    plan = sim_fixtures.air_plan()
+    first = plan.phases[0].trajectory
+    held = JointTrajectory.from_samples(first.joint_names, np.repeat(first.end[None, :], 2, axis=0), 2.0)
+    phases = [plan.phases[0], Phase("rest after slide", "rest", held), *plan.phases[1:]]
+    record = execute(scene, phases, plan.initial_q, plan.object_pose, disturbance=None)
+    rest = record.phases[1]
+    assert rest.kind == "rest"
+    assert rest.sim_s == pytest.approx(StillObject().window_s, abs=1.5 * RECORD_DT)
+    assert [p.name for p in record.phases] == [p.name for p in phases]
+    assert record.stopped_after is None and record.hold.sim_s == pytest.approx(2.0)
+
+
 def test_still_object_waits_for_a_window_without_motion():
     """`StillObject` on hand-made samples 10 ms apart: a pose creeping 1.5 mm/s is not still, one
     turning 2°/s is not, one that has stopped is once a whole 0.2 s window lies behind it."""

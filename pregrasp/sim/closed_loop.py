@@ -3,7 +3,10 @@ object really is and re-plan the rest of the acquisition from there.
 
 Open loop, a slide that leaves the object a centimetre from where the plan put it spoils the
 grasp planned for that spot. Closed loop, execution stops after the hand has retreated from
-each slide (a phase of kind "retreat"), takes the object's actual pose from the simulation (as
+each slide (a phase of kind "retreat"), waits with the arm still until the object is at rest
+(a "rest" phase, at most the planner's `slide_rest_s`: re-planned right after the retreat, a
+bat released from its drag was still rolling and the grasp closed 1.5 cm from where it
+stopped), takes the object's actual pose from the simulation (as
 the paper's robot took it from its vision system) and asks the planner for a new plan from
 that pose and the robot's current configuration: another slide if the object is not in a final
 region, else the final grasp (Fig. 7b). When the rest of the plan is a grasp where the object
@@ -26,7 +29,8 @@ import numpy as np
 
 from pregrasp.plan import Plan
 from pregrasp.planner import Planner
-from pregrasp.sim.execute import Disturbance, ExecutionRecord, Observer, PhaseRecord, execute
+from pregrasp.motion.trajectory import JointTrajectory
+from pregrasp.sim.execute import REST_KIND, Disturbance, ExecutionRecord, Observer, Phase, PhaseRecord, execute
 from pregrasp.sim.judge import Rectangle, Verdict, judge
 from pregrasp.sim.run_plan import sim_phases
 from pregrasp.world.scene import Scene, table_pose_of
@@ -54,14 +58,23 @@ def execute_closed_loop(scene: Scene, plan: Plan, planner: Planner, disturbance:
     current = plan  # the plan being executed
     retreats = 0  # its retreats done
 
+    def rest_then_rest_of(plan_now: Plan, command: np.ndarray) -> list[Phase]:
+        """A rest with every joint held at its command, then `plan_now`'s phases after its
+        `retreats`-th retreat."""
+        phases = sim_phases(plan_now)
+        at = [k for k, p in enumerate(phases) if p.kind == "retreat"][retreats - 1]
+        held = np.repeat(command[None, :], 2, axis=0)
+        rest = JointTrajectory.from_samples(scene.joint_names, held, planner.config.slide_rest_s)
+        return [Phase("rest after slide", REST_KIND, rest, phases[at].side), *phases[at + 1:]]
+
     def after_phase(record: PhaseRecord, data: mujoco.MjData, command: np.ndarray):
         nonlocal region, current, retreats
-        if record.kind != "retreat":
-            return None
-        retreats += 1
-        if nudge is not None:
-            nudge(data)
-        if len(replans) >= max_replans:
+        if record.kind == "retreat":
+            retreats += 1
+            if nudge is not None:
+                nudge(data)
+            return rest_then_rest_of(current, command) if len(replans) < max_replans else None
+        if record.kind != REST_KIND:
             return None
         pose = table_pose_of(data.qpos[scene.object_qpos], scene.object.roll_axis)
         if pose is None:

@@ -48,9 +48,12 @@ from pregrasp.motion.trajectory import JointTrajectory
 from pregrasp.sim.physics import DEFAULT_SETTINGS, PhysicsSettings, geom_groups, physics_model
 from pregrasp.world.scene import OBJECT_BODY, Scene, Table, TablePose
 
-PHASE_KINDS = ("approach", "preshape", "close", "squeeze", "slide", "grasp", "lift", "move", "release", "retreat")
+PHASE_KINDS = ("approach", "preshape", "close", "squeeze", "slide", "grasp", "lift", "move", "release", "retreat", "rest")
 """Kinds a plan's phase may have. The judge reads "slide" phases; lifting and holding it judges
-from the object's height at the end of the plan and during the hold, whatever the kinds."""
+from the object's height at the end of the plan and during the hold, whatever the kinds.
+A "rest" phase ends early once the object is still (`StillObject`), at most its duration:
+the closed loop waits in one after each slide before it reads where the object lies."""
+REST_KIND = "rest"
 RESERVED_KINDS = ("settle", "hold")
 """Kinds of the phases execution adds itself."""
 
@@ -685,7 +688,11 @@ def execute(
         if steps == 0:  # a single sample: a new command, no time
             runner.command[item.columns] = traj.positions[-1]
             runner.apply_command()
-        records.append(runner.run(item.phase.name, item.phase.kind, item.side, steps, targets, item.columns, watch))
+        if item.phase.kind == REST_KIND:  # ends the phase, not the execution, once the object is still
+            records.append(runner.run(item.phase.name, item.phase.kind, item.side, steps, targets, item.columns, StillObject()))
+            runner.watched = False
+        else:
+            records.append(runner.run(item.phase.name, item.phase.kind, item.side, steps, targets, item.columns, watch))
         if keys:
             cache.put(keys[k], model, runner, (settle, *records))
         if runner.watched or (stop is not None and stop(records[-1], settle.object_final)):
