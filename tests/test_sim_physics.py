@@ -6,6 +6,7 @@ import mujoco
 import numpy as np
 import pytest
 
+from pregrasp.sim.execute import execute
 from pregrasp.sim.physics import DEFAULT_SETTINGS, PhysicsSettings, coupling_tendons, geom_groups, physics_model
 from pregrasp.world.objects import load_library_object
 from pregrasp.world.scene import SUPPORT_GEOM, TABLE_GEOM, TablePose, scene_for
@@ -26,6 +27,39 @@ def test_settings_go_to_a_cached_copy_and_leave_the_scene_alone():
     assert model.opt.impratio == 10.0
     assert model.opt.integrator == mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     assert not np.any(model.geom_priority)  # a priority geom would impose its friction on the hand
+
+
+def _collide(m: mujoco.MjModel, a: int, b: int) -> bool:
+    return bool(m.geom_contype[a] & m.geom_conaffinity[b] or m.geom_contype[b] & m.geom_conaffinity[a])
+
+
+def test_an_arm_does_not_collide_with_itself_in_physics_but_with_everything_else():
+    """`arm_self_collision` off: the right arm's links and hand never form a contact pair among
+    themselves in the physics model, and each still collides with the table, the torso and the
+    left arm; the planning scene keeps the arm's self pairs (link1 against link3)."""
+    scene = sim_fixtures.stapler_scene()
+    m = physics_model(scene)
+    name = lambda g: m.body(m.geom_bodyid[g]).name  # noqa: E731
+    live = [g for g in range(m.ngeom) if m.geom_contype[g] or m.geom_conaffinity[g]]
+    right = [g for g in live if name(g).startswith("right/")]
+    left = [g for g in live if name(g).startswith("left/")]
+    table, torso = m.geom(TABLE_GEOM).id, next(g for g in live if name(g) == "torso")
+    assert len(right) > 20 and not any(_collide(m, a, b) for a in right for b in right)
+    assert all(_collide(m, g, table) and _collide(m, g, torso) and _collide(m, g, left[0]) for g in right)
+    link1, link3 = (next(g for g in right if name(g).endswith(f"link{k}")) for k in (1, 3))
+    assert _collide(scene.model, link1, link3) and not _collide(m, link1, link3)
+
+
+def test_dropping_the_arms_self_pairs_leaves_an_execution_unchanged():
+    """Those pairs never touch in a plan checked free of them: the stapler's grasp executes to
+    the same record with and without them."""
+    scene = sim_fixtures.stapler_scene()
+    plan = sim_fixtures.grasp_plan()
+    with_pairs = execute(scene, plan.phases, plan.initial_q, plan.object_pose, disturbance=None,
+                         settings=PhysicsSettings(arm_self_collision=True))
+    without = execute(scene, plan.phases, plan.initial_q, plan.object_pose, disturbance=None)
+    assert np.array_equal(with_pairs.hold.object_pose, without.hold.object_pose)
+    assert np.array_equal(with_pairs.phases[-1].palm_pose, without.phases[-1].palm_pose)
 
 
 def test_contacts_mix_to_the_documented_values():

@@ -44,12 +44,16 @@ dragged 15 cm by four pads pressing ~2.3 N in all, a CD (1.2 mm, 16 g) likewise,
 What a step costs (MuJoCo's timers, CPU time, a stapler plan: a one-handed slide and grasp).
 `mj_step` takes 70 µs with the hand in the air and 100–170 µs with it pressing or holding;
 Python (commands, samples) adds 8 %. Collision 22–35 µs (the broad phase 10; the narrow phase
-12–16, mostly the arms' mesh pairs link0–link1, link5–link7 and an arm–torso pair, tested every
-step and never touching); constraints 16–71 µs; velocities 11; kinematics 8. The constraint
+12–20, up to 8 µs of it the arms' self pairs, now off: below); constraints 16–71 µs; velocities 11; kinematics 8. The constraint
 rows: 48 dry-friction rows of the hands' joints (the Shadow Hand's frictionloss) always, 11–17
 joint limits, 1–4 tendon limits and the contacts. Newton uses 1–6 iterations per step on
 average (at most 13 of the 100 allowed): tolerance 1e-6 or 1e-7 instead of 1e-8 costs the same
 within noise (0.98–1.04×) and moves the object up to 3 mm; the dense Jacobian is 1.3× slower.
+Each arm's links do not collide with each other nor with its own hand (`arm_self_collision`):
+~25 mesh–mesh pairs (link0–link2, link5–link7, palm–link6, ...) tested every step. Without them
+the narrow phase of the stapler's grasp plan took 13 µs instead of 20 (its hand-in-the-air plan
+10 instead of 18), its CPU time 0.80–0.82× (3 paired runs each), and both records are the same to
+the bit (those pairs never touch: the planner checks its paths free of them in the scene model).
 Letting the idle arm and hand of a one-handed plan sleep (MuJoCo's sleeping trees) saved 14–19 %,
 but it changes the acting side's round-off (1e-8 m at first contact, 0.3–3 mm by the lift):
 in the planner's own physics that moved a landing enough to flip one closed-loop verdict out of
@@ -78,6 +82,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from pregrasp.world.robot import HAND_BITS
 from pregrasp.world.scene import OBJECT_BODY, TABLE_GEOM, Scene
 
 _INTEGRATORS = {
@@ -124,6 +129,12 @@ class PhysicsSettings:
     """Half-width (m of tendon) of the fingers' J0–J1 coupling tendons; None keeps the model's."""
     table_object_friction: float | None = None
     """Override of the table–object sliding μ (None: the object's own friction from the scene)."""
+    arm_self_collision: bool = False
+    """Whether an arm's links collide with each other and with its own hand. Off: each arm's
+    geoms take its hand's collision bits (`pregrasp.world.robot.HAND_BITS`: nothing of one side
+    collides with the same side; the other arm, the torso, the table and the object still do).
+    The planner checks those pairs in the scene's own model and keeps its paths free of them;
+    their mesh–mesh narrow phase cost ~20 % of a step (module docstring)."""
 
     def __post_init__(self) -> None:
         if not (self.timestep > 0.0 and self.timestep <= 0.01):
@@ -154,6 +165,20 @@ class GeomGroups:
     pads: dict[str, dict[str, int]]  # by side and finger: the distal pad geom
 
 
+def _subtree_collision_geoms(m: mujoco.MjModel, root: int) -> tuple[int, ...]:
+    """The geoms with collision bits on the body `root` and its descendants."""
+    ids = []
+    for g in range(m.ngeom):
+        if not (m.geom_contype[g] or m.geom_conaffinity[g]):
+            continue
+        b = int(m.geom_bodyid[g])
+        while b not in (0, root):
+            b = int(m.body_parentid[b])
+        if b == root:
+            ids.append(g)
+    return tuple(ids)
+
+
 def geom_groups(scene: Scene) -> GeomGroups:
     """The table-top, object, hand and pad geoms of a scene."""
     m = scene.model
@@ -161,17 +186,7 @@ def geom_groups(scene: Scene) -> GeomGroups:
     hand: dict[str, tuple[int, ...]] = {}
     pads: dict[str, dict[str, int]] = {}
     for side in robot.sides:
-        root = m.body(f"{side}/hand/{robot.description.hand.root_body}").id
-        ids = []
-        for g in range(m.ngeom):
-            if not (m.geom_contype[g] or m.geom_conaffinity[g]):
-                continue
-            b = int(m.geom_bodyid[g])
-            while b not in (0, root):
-                b = int(m.body_parentid[b])
-            if b == root:
-                ids.append(g)
-        hand[side] = tuple(ids)
+        hand[side] = _subtree_collision_geoms(m, m.body(f"{side}/hand/{robot.description.hand.root_body}").id)
         pads[side] = {finger: m.geom(name).id for finger, name in robot.distal_geoms(side).items()}
     obj_body = m.body(OBJECT_BODY).id if scene.object is not None else -1
     objects = tuple(int(g) for g in np.nonzero(m.geom_bodyid == obj_body)[0]) if obj_body >= 0 else ()
@@ -209,6 +224,10 @@ def apply_settings(model: mujoco.MjModel, scene: Scene, settings: PhysicsSetting
     for g in groups.object:
         model.geom_condim[g] = 3
         model.geom_friction[g, 1:] = 0.0
+    if not settings.arm_self_collision:
+        for side in scene.robot.sides:
+            for g in _subtree_collision_geoms(model, model.body(scene.robot.root_body(side)).id):
+                model.geom_contype[g], model.geom_conaffinity[g] = HAND_BITS[side]
     if settings.wrist_kp is not None:
         for a in wrist_actuators(model, scene):
             model.actuator_gainprm[a, 0] = settings.wrist_kp
