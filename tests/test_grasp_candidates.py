@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from pregrasp.grasp.search import GraspSearch, _chords, _exit_shift, _inside_shifts, _part_planes, template_from_grasp_type
+from pregrasp.grasp.search import GraspSearch, _chords, _exit_shift, _inside_shifts, _line_intervals, _part_planes, template_from_grasp_type
 from pregrasp.knowledge.loader import load_database
 from pregrasp.planner import Planner
 from pregrasp.world.objects import load_library_object
@@ -35,6 +35,41 @@ def test_inside_shift_moves_only_spheres_inside_the_box():
     u = np.array([0.0, 1.0, 0.0])
     spheres = centre + np.array([[[0.0, -0.025, 0.0]], [[0.0, -0.05, 0.0]], [[0.0, 0.05, 0.0]]])
     assert _inside_shifts(parts, spheres, np.array([0.01]), u) == pytest.approx([0.005, 0.0, 0.0])
+
+
+def test_line_intervals_follow_their_definition_face_by_face():
+    """The jug's convex parts (3, over a thousand faces), seeded lines along an oblique direction
+    with sphere radii: each interval is, face by face, the largest entering bound and the
+    smallest leaving bound of −s/a (s = n·p + b − r, a = n·d), empty where a parallel face has
+    s > 0; and a cube crossed along its diagonal is entered at t = 0.5 and left at t = 1.5."""
+    jug = load_library_object("water_jug")
+    parts = _part_planes(jug.convex_parts, yaw_rotation(0.4), np.array([0.5, -0.3, 0.85]))
+    rng = np.random.default_rng(3)
+    d = np.array([0.6, -0.64, 0.48])
+    points = np.array([0.5, -0.3, 0.85]) + rng.uniform(-0.12, 0.12, (60, 3))
+    radii = rng.uniform(0.0, 0.02, 60)
+    lo, hi = _line_intervals(parts, points, d, radii)
+    bounds = list(parts.starts) + [len(parts.planes)]
+    for i, (p, r) in enumerate(zip(points, radii)):
+        for k in range(len(parts.starts)):
+            low, high = -math.inf, math.inf
+            for n0, n1, n2, b in parts.planes[bounds[k]:bounds[k + 1]]:
+                n = np.array([n0, n1, n2])
+                s, a = n @ p + b - r, n @ d
+                if a > 1e-12:
+                    high = min(high, -s / a)
+                elif a < -1e-12:
+                    low = max(low, -s / a)
+                elif s > 0:
+                    low, high = math.inf, -math.inf
+            assert (lo[i, k] <= hi[i, k]) == (low <= high)
+            if low <= high:
+                assert (lo[i, k], hi[i, k]) == pytest.approx((low, high), abs=1e-12)
+    assert np.any(lo <= hi) and np.any(lo > hi)  # some lines cross the jug's parts, some miss them
+    cube = _part_planes([trimesh.creation.box((1.0, 1.0, 1.0))], np.eye(3), np.zeros(3))
+    diagonal = np.ones(3) / math.sqrt(3.0)
+    lo, hi = _line_intervals(cube, -diagonal[None] * math.sqrt(3.0), diagonal * math.sqrt(3.0))
+    assert (lo[0, 0], hi[0, 0]) == pytest.approx((0.5, 1.5))
 
 
 def test_chords_follow_the_bat_handle_not_its_hull():
