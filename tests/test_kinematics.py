@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import mujoco
 import numpy as np
 import pytest
 
 from pregrasp.world.kinematics import Pose, SceneQuery, arm_ik, rotation_angle
-from pregrasp.world.scene import TablePose
+from pregrasp.world.objects import load_library_object
+from pregrasp.world.scene import TABLE_GEOM, TablePose, scene_for
 from tests.conftest import BOX_EXTENTS
 
 
@@ -121,3 +123,32 @@ def test_allowed_finger_contacts_are_not_collisions(robot, box_scene):
     assert any(c.kind == "robot-object" for c in contacts)
     allowed = query.hand_geoms("right")
     assert not any(c.kind == "robot-object" for c in query.collisions(allow_object=allowed))
+
+
+def test_distances_to_a_many_part_object_and_the_table_are_exact_within_their_bound(robot, rng):
+    """A CD (16 convex parts, a convex-hull support geom): with the palm at heights from inside
+    the table to 5 cm above the disc, every hand geom's `geom_distance` equals the least distance
+    to any part, cut at its bound (the hull shortcut never hides a nearer part), and
+    `table_penetration` the depth that an unbounded query to the table top gives."""
+    scene = scene_for(load_library_object("cd"))
+    query = SceneQuery(scene)
+    pose = TablePose(0.55, -0.35, 0.3)
+    query.set_object(pose)
+    parts = sorted(scene.object_geoms)
+    assert len(parts) == 16
+    ik = arm_ik(robot, "right")
+    model, data, table = scene.model, query.data, scene.model.geom(TABLE_GEOM).id
+    seen = {"near": 0, "far": 0, "in table": 0}
+    for height in (0.09, 0.1, 0.104, 0.108, 0.115, 0.15):
+        result = ik.solve(Pose(np.array([pose.x - 0.03, pose.y, scene.table.top_z + height]), _palm_down_fingers_down()), restarts=4, rng=rng)
+        assert result.success
+        query.set_arm("right", result.q)
+        for geom in query.hand_geoms("right"):
+            exact = min(mujoco.mj_geomDistance(model, data, geom, p, 1.0, None) for p in parts)
+            for bound in (0.002, 0.05):
+                assert query.geom_distance(geom, max_distance=bound)[0] == pytest.approx(min(exact, bound), abs=1e-9)
+            seen["near" if exact < 0.002 else "far"] += 1
+            depth = max(0.0, -mujoco.mj_geomDistance(model, data, geom, table, 1.0, None))
+            assert query.table_penetration([geom]) == pytest.approx(depth, abs=1e-9)
+            seen["in table"] += depth > 0
+    assert min(seen.values()) > 0, seen

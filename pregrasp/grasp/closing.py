@@ -27,8 +27,10 @@ class ClosedHand:
 
 
 def _chain_gap(query: SceneQuery, chain: FingerChain, tolerance: float) -> tuple[float, bool]:
-    """The chain's smallest distance to the object, and whether it has entered the table."""
-    gap = min(query.geom_distance(g, max_distance=0.2)[0] for g in chain.geoms)
+    """The chain's smallest distance to the object, exact up to 2 × `tolerance` and that value
+    beyond (closing compares it with ±`tolerance` only; a bound that small skips the object's
+    convex parts whose bounding spheres lie farther: a CD has 16), and whether it has entered the table."""
+    gap = min(query.geom_distance(g, max_distance=2.0 * tolerance)[0] for g in chain.geoms)
     return gap, query.table_penetration(chain.geoms) > TABLE_CLEARANCE
 
 

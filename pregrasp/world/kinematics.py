@@ -20,7 +20,7 @@ import mujoco
 import numpy as np
 
 from pregrasp.world.robot import Robot, compose_robot
-from pregrasp.world.scene import Scene, TablePose
+from pregrasp.world.scene import SUPPORT_GEOM, Scene, TablePose
 
 
 # --------------------------------------------------------------------------------------------
@@ -357,9 +357,12 @@ class SceneQuery:
             side: np.array([m.jnt_qposadr[m.joint(n).id] for n in robot.ik_joints(side)]) for side in robot.sides
         }
         self._table_geoms = frozenset(g for g in range(m.ngeom) if m.body(m.geom_bodyid[g]).name == "table")
+        self._table_solids = tuple(sorted(g for g in self._table_geoms if m.geom_contype[g] or m.geom_conaffinity[g]))
         self._body_geoms = frozenset(g for g in range(m.ngeom) if m.geom(g).name in ("torso", "head"))
         self._object_geoms = tuple(sorted(scene.object_geoms))
         self._object_geom_array = np.array(self._object_geoms, dtype=int)
+        support = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, SUPPORT_GEOM)
+        self._object_hull = support if support >= 0 and len(self._object_geoms) > 1 else None  # the parts' convex hull
         self._hand_geom_sets = {side: self.hand_geoms(side) for side in robot.sides}
         self._fromto = np.zeros(6)
 
@@ -412,8 +415,14 @@ class SceneQuery:
         nearest points on the geom and on the object.
 
         Parts are visited nearest first by a bounding-sphere lower bound and skipped once the
-        bound exceeds the best distance found (exact: the bound never overestimates)."""
+        bound exceeds the best distance found (exact: the bound never overestimates). With
+        several parts, the distance to their convex hull comes first: it is at most every
+        part's, so at `max_distance` or beyond it none is nearer (a fingertip closing on a CD's
+        16 parts: one query while it is still farther)."""
         best, best_fromto = max_distance, np.full(6, np.nan)
+        if self._object_hull is not None and mujoco.mj_geomDistance(self.model, self.data, geom, self._object_hull,
+                                                                   max_distance, None) >= max_distance:
+            return float(max_distance), best_fromto[:3], best_fromto[3:]
         parts = self._object_geom_array
         if len(parts) > 1:
             gap = np.linalg.norm(self.data.geom_xpos[parts] - self.data.geom_xpos[geom], axis=1)
@@ -430,12 +439,14 @@ class SceneQuery:
                 best, best_fromto = dist, self._fromto.copy()
         return float(best), best_fromto[:3], best_fromto[3:]
 
-    def table_penetration(self, geoms: Collection[int], max_distance: float = 0.05) -> float:
-        """Deepest penetration (m, ≥ 0) of the given geoms into the table top."""
+    def table_penetration(self, geoms: Collection[int]) -> float:
+        """Deepest penetration (m, ≥ 0) of the given geoms into the table's colliding geoms (its
+        top; the legs collide with nothing). Distances are asked up to 1 mm only: a penetration
+        is a negative distance, exact whatever that bound, and geoms farther are skipped sooner."""
         deepest = 0.0
         for geom in geoms:
-            for table in self._table_geoms:
-                dist = mujoco.mj_geomDistance(self.model, self.data, geom, table, max_distance, self._fromto)
+            for table in self._table_solids:
+                dist = mujoco.mj_geomDistance(self.model, self.data, geom, table, 1e-3, None)
                 deepest = max(deepest, -dist)
         return deepest
 
