@@ -78,6 +78,7 @@ class Plan:
     timings_s: Mapping[str, float]
     stats: Mapping[str, Any] = field(default_factory=dict)
     object_source: Mapping[str, str] | None = None  # {"mesh": path, "units": u} for a user mesh; None: the library
+    grasp_object_pose: TablePose | None = None  # where the object lay when its grasp was found (a slide's goal; it is grasped at final_pose)
 
     # -- views
     def summary(self) -> dict[str, Any]:
@@ -114,6 +115,7 @@ class Plan:
             "phases": [p.to_dict() for p in self.phases],
             "stats": dict(self.stats),
             "object_source": dict(self.object_source) if self.object_source else None,
+            "grasp_object_pose": _pose_dict(self.grasp_object_pose) if self.grasp_object_pose else None,
         }
 
     @staticmethod
@@ -138,6 +140,7 @@ class Plan:
                 initial_configuration={str(k): float(v) for k, v in data["initial_configuration"].items()},
                 phases=phases, timings_s={str(k): float(v) for k, v in data["timings_s"].items()}, stats=dict(data.get("stats", {})),
                 object_source=data.get("object_source"),
+                grasp_object_pose=_pose_from(data["grasp_object_pose"]) if data.get("grasp_object_pose") else None,
             )
         except KeyError as error:
             raise PlanFileError(f"{source}: field {error.args[0]!r} is missing") from None

@@ -50,7 +50,8 @@ from pregrasp.adapt.preshapes import HAND_FRICTION, AdaptedPreshape, PreshapeAda
 from pregrasp.adapt.rating import ManipulationWeights, manipulation_score
 from pregrasp.classify.classifier import Classification, category_evidence, classify
 from pregrasp.grasp.contacts import GRAVITY
-from pregrasp.grasp.search import ARMS_CANNOT_LIFT, CHECKS_USED_UP, GraspResult, GraspSearch, GraspSearchConfig, HandGrasp, template_from_grasp_type
+from pregrasp.grasp.search import (ARMS_CANNOT_LIFT, CHECKS_USED_UP, GraspResult, GraspSearch, GraspSearchConfig, HandGrasp,
+                                   PreferredGrasp, template_from_grasp_type)
 from pregrasp.knowledge.regions import RegionBounds, resolve_region
 from pregrasp.knowledge.schema import ObjectCategory, TemplateDatabase
 from pregrasp.manipulate.slide import SlideConfig, SlidePlan, SlidePlanner
@@ -194,11 +195,13 @@ class Planner:
 
     # ------------------------------------------------------------------------------------------
     def plan(self, pose: TablePose, strategy: str = "pregrasp", seed: int = 0, start: np.ndarray | None = None,
-             in_place: bool = False) -> Plan:
+             in_place: bool = False, prefer: PreferredGrasp | None = None) -> Plan:
         """Plan the acquisition of the object lying at `pose`. The robot starts at `start` (all
         scene joints, `scene.joint_names` order; default: its home configuration), e.g. where a
         closed-loop execution left it; the search itself always seeds from home. `in_place`
-        (pre-grasp strategy): only the final grasp where the object lies, no slide (`_in_place`)."""
+        (pre-grasp strategy): only the final grasp where the object lies, no slide (`_in_place`).
+        `prefer`: a grasp each grasp search tries first, its type before the others (the
+        closed loop's re-planning: the grasp of the plan it executes)."""
         if strategy not in STRATEGIES:
             raise ValueError(f"unknown strategy {strategy!r} (known: {', '.join(STRATEGIES)})")
         started = time.perf_counter()
@@ -207,6 +210,7 @@ class Planner:
             raise ValueError(f"start must have one value per scene joint ({len(self.home)}), not shape {start.shape}")
         self._reset(start)
         rng = np.random.default_rng(seed)
+        self.grasps.preferred = prefer
         try:
             if strategy == "direct":
                 plan = self._direct(pose, rng, seed, started)
@@ -216,6 +220,8 @@ class Planner:
                 plan = self._pregrasp(pose, rng, seed, started)
         except PlanningFailure as failure:
             plan = self._failed(pose, strategy, seed, str(failure), started)
+        finally:
+            self.grasps.preferred = None
         return plan
 
     def search_grasp(self, grasp_types: Sequence, pose: TablePose) -> GraspResult:
@@ -699,6 +705,8 @@ class Planner:
             # side move apart tangentially as the fingers give under the load); a power grasp
             # rests the palm on it and curls the fingers under it: those first
             grasp_types = sorted(grasp_types, key=lambda g: g.palm_hold is None)
+        if self.grasps.preferred is not None:  # the preferred grasp's type first
+            grasp_types = sorted(grasp_types, key=lambda g: g.name != self.grasps.preferred.grasp_type)
         for grasp_type in grasp_types:
             if not self._has_hands_for(grasp_type):
                 continue
@@ -820,7 +828,7 @@ class Planner:
             final_region={"x_min": bounds.x_min, "x_max": bounds.x_max, "y_min": bounds.y_min, "y_max": bounds.y_max} if bounds else None,
             hands=tuple(h.side for h in grasp.hands), initial_configuration=dict(zip(self._names, map(float, self.start))),
             phases=tuple(phases), timings_s={**self.timers, "total": total},
-            stats={**self.stats, "grasp_candidates": grasp.candidates},
+            stats={**self.stats, "grasp_candidates": grasp.candidates}, grasp_object_pose=grasp.object_pose,
         )
 
 

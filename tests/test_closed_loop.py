@@ -10,9 +10,10 @@ import pytest
 
 from pregrasp.knowledge.loader import load_database
 from pregrasp.planner import Planner
-from pregrasp.sim.closed_loop import execute_closed_loop
+from pregrasp.sim.closed_loop import execute_closed_loop, planned_grasp
 from pregrasp.world.scene import table_pose_of
 from pregrasp.sim.run_plan import execute_plan
+from pregrasp.world.kinematics import SceneQuery
 from pregrasp.world.objects import load_library_object
 from pregrasp.world.scene import TablePose, scene_for
 
@@ -125,3 +126,29 @@ def test_an_in_place_plan_grasps_the_object_where_it_lies_without_sliding():
     assert plan.success, plan.failure
     assert not plan.slid and plan.final_pose == pose and plan.final_region is None
     assert plan.stats.get("grasped_in_place") and "slide" not in [p.kind for p in plan.phases]
+
+
+def test_the_planned_grasp_is_re_planned_first_and_in_one_try(tin):
+    """`planned_grasp` reads the plan's grasp back: its palms, placed where the grasp was found
+    (`Plan.grasp_object_pose`), are where forward kinematics of the plan's grasp phase puts them.
+    Re-planned in place where the plan grasps the tin, preferring it, the planner tries it first
+    and one of its tries passes (moved with the tin, which the slide turned 16°, or as planned:
+    no other candidate, the same grasp type)."""
+    scene, planner, plan = tin
+    prefer = planned_grasp(scene, plan)
+    assert prefer is not None and prefer.grasp_type == plan.grasp_type and set(prefer.palms) == set(plan.hands)
+    assert plan.grasp_object_pose is not None
+    query = SceneQuery(scene)
+    q = dict(plan.initial_configuration)
+    at_grasp = None
+    for phase in plan.phases:
+        q.update(zip(phase.trajectory.joint_names, map(float, phase.trajectory.end)))
+        if phase.kind == "grasp":
+            at_grasp = dict(q)
+    query.set_configuration(np.array([at_grasp[n] for n in scene.joint_names]), plan.final_pose)
+    for side, palm in prefer.at(plan.grasp_object_pose).items():
+        assert palm.pos == pytest.approx(query.palm_pose(side).pos, abs=1e-12)
+        assert palm.rot == pytest.approx(query.palm_pose(side).rot, abs=1e-12)
+    again = planner.plan(plan.final_pose, "pregrasp", seed=0, in_place=True, prefer=prefer)
+    assert again.success and again.grasp_type == plan.grasp_type, again.failure
+    assert prefer.planned is not None and again.stats["grasp_candidates"] <= len(prefer.tries(plan.final_pose)) == 2

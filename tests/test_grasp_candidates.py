@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from pregrasp.grasp.search import GraspSearch, _chords, _exit_shift, _inside_shifts, _line_intervals, _part_planes, template_from_grasp_type
+from pregrasp.grasp.search import GraspSearch, PreferredGrasp, _chords, _exit_shift, _inside_shifts, _line_intervals, _part_planes, template_from_grasp_type
 from pregrasp.knowledge.loader import load_database
 from pregrasp.planner import Planner
 from pregrasp.world.objects import load_library_object
@@ -173,3 +173,27 @@ def test_a_search_at_the_same_pose_again_reuses_its_candidates_and_finds_the_sam
     moved = TablePose(BAT_IN_FRONT.x + 0.02, BAT_IN_FRONT.y, BAT_IN_FRONT.yaw)
     search.search(template, moved)
     assert made == [BAT_IN_FRONT, moved]
+
+
+def test_a_preferred_grasp_moves_with_the_object_and_is_tried_first(bat_planner, monkeypatch):
+    """`PreferredGrasp` keeps the palms' pose relative to the object: found at one pose and moved
+    with the object 6 mm and 0.02 rad, each palm keeps its offset in the object's frame. A search
+    at the moved pose that prefers it evaluates it before any candidate (no candidate list is
+    made) and finds a stable grasp in one try."""
+    search = GraspSearch(bat_planner.query, bat_planner.grasps.config)
+    template = template_from_grasp_type(load_database().grasp_types["top_grasp"])
+    first = search.search(template, BAT_IN_FRONT)
+    assert first.success and first.candidates > 1
+    palms = {h.side: h.palm_pose for h in first.hands}
+    preferred = PreferredGrasp.from_world(template.name, palms, BAT_IN_FRONT)
+    moved = TablePose(BAT_IN_FRONT.x + 0.006, BAT_IN_FRONT.y - 0.003, BAT_IN_FRONT.yaw + 0.02)
+    for side, palm in preferred.at(moved).items():
+        before = yaw_rotation(BAT_IN_FRONT.yaw).T @ (palms[side].pos - np.array([BAT_IN_FRONT.x, BAT_IN_FRONT.y, 0.0]))
+        after = yaw_rotation(moved.yaw).T @ (palm.pos - np.array([moved.x, moved.y, 0.0]))
+        assert after == pytest.approx(before, abs=1e-12)
+        assert yaw_rotation(moved.yaw).T @ palm.rot == pytest.approx(yaw_rotation(BAT_IN_FRONT.yaw).T @ palms[side].rot, abs=1e-12)
+    made = []
+    monkeypatch.setattr(search, "candidates", lambda *args: made.append(args[2]) or ())
+    search.preferred = preferred
+    again = search.search(template, moved)
+    assert again.success and again.candidates == 1 and made == []

@@ -175,6 +175,7 @@ def test_plan_json_round_trip(cd_plan, tmp_path):
     path = cd_plan.save(tmp_path / "plan.json")
     again = Plan.load(path)
     assert again.to_dict() == cd_plan.to_dict()
+    assert cd_plan.slid and again.grasp_object_pose == cd_plan.grasp_object_pose is not None  # where its grasp was found
 
 
 def test_same_seed_gives_the_same_plan(cd_planner, cd_plan):

@@ -124,6 +124,38 @@ class GraspResult:
     candidates: int
     reason: str
     elapsed_s: float
+    object_pose: TablePose | None = None  # where the object lay for the search that found the grasp
+
+
+@dataclass(frozen=True)
+class PreferredGrasp:
+    """A grasp tried before any candidate of its type: its palm poses in the object's table frame
+    (origin at the object's x, y on z = 0, turned by its yaw). The closed loop passes the grasp of
+    the plan it executes, so that a re-plan where the object lies a few mm from the plan's
+    prediction checks that grasp first instead of searching anew (a search there may find none:
+    Table 2, a dictionary 0.2 mm from its predicted landing was slid again)."""
+
+    grasp_type: str
+    palms: Mapping[str, Pose]
+    planned: Mapping[str, Pose] | None = None  # the palms in the world as planned, tried second
+
+    @staticmethod
+    def from_world(grasp_type: str, palms: Mapping[str, Pose], object_pose: TablePose, keep_planned: bool = False) -> PreferredGrasp:
+        """From palms in the world for the object at `object_pose`; `keep_planned` also tries
+        the palms where they are (a plan checks in physics the grasp found at a slide's goal
+        where the slide leaves the object, without moving it along)."""
+        rot, origin = yaw_rotation(object_pose.yaw), np.array([object_pose.x, object_pose.y, 0.0])
+        return PreferredGrasp(grasp_type, {s: Pose(rot.T @ (p.pos - origin), rot.T @ p.rot) for s, p in palms.items()},
+                              dict(palms) if keep_planned else None)
+
+    def at(self, object_pose: TablePose) -> dict[str, Pose]:
+        """The palm poses in the world for the object at `object_pose`."""
+        rot, origin = yaw_rotation(object_pose.yaw), np.array([object_pose.x, object_pose.y, 0.0])
+        return {s: Pose(origin + rot @ p.pos, rot @ p.rot) for s, p in self.palms.items()}
+
+    def tries(self, object_pose: TablePose) -> list[dict[str, Pose]]:
+        """The palm poses to try, in order: moved with the object to `object_pose`, then as planned."""
+        return [self.at(object_pose), *([dict(self.planned)] if self.planned is not None else [])]
 
 
 class _RimProfile:
@@ -309,6 +341,7 @@ class GraspSearch:
         self._vertical_faces = vertical / np.linalg.norm(vertical, axis=1, keepdims=True) if len(vertical) else vertical
         self._placed: dict[str, tuple[np.ndarray, ...]] = {}  # per arm, its last collision-free grasp pose in this search
         self._candidate_lists: dict[tuple, tuple[Pose, ...]] = {}  # `_kept_candidates`, oldest first
+        self.preferred: PreferredGrasp | None = None  # tried first by `search` for its grasp type
 
     def _reject(self, why: str) -> None:
         self.rejections[why] = self.rejections.get(why, 0) + 1
@@ -898,6 +931,17 @@ class GraspSearch:
         home = self.scene.home_configuration()
         tried = 0
         lead = template.hands[0]
+        preferred = self.preferred
+        if preferred is not None and preferred.grasp_type == template.name and set(preferred.palms) == set(template.hands):
+            for palms in preferred.tries(object_pose)[:limit]:
+                tried += 1
+                self.query.set_configuration(home)
+                result = self._evaluate(template, palms)
+                if result == CHECKS_USED_UP:
+                    return GraspResult(False, template.name, (), (), 0.0, tried, f"no stable grasp among {tried} candidates ({CHECKS_USED_UP})", time.perf_counter() - started)
+                if result is not None:
+                    eps, contacts, hands = result
+                    return GraspResult(True, template.name, tuple(hands), contacts, eps, tried, "", time.perf_counter() - started, object_pose)
         mirror = self._side_normals(template.approach[lead], object_pose)[0]  # the lead's side: what the hands are mirrored across
         for density in range(1, self.config.refinements + 2):
             per_hand = {side: self._kept_candidates(side, template, object_pose, density) for side in template.hands}
@@ -919,7 +963,8 @@ class GraspSearch:
                     return GraspResult(False, template.name, (), (), 0.0, tried, f"no stable grasp among {tried} candidates ({CHECKS_USED_UP})", time.perf_counter() - started)
                 if result is not None:
                     eps, contacts, hands = result
-                    return GraspResult(True, template.name, tuple(hands), contacts, eps, tried, "", time.perf_counter() - started)
+                    return GraspResult(True, template.name, tuple(hands), contacts, eps, tried, "", time.perf_counter() - started,
+                                       object_pose)
         return GraspResult(False, template.name, (), (), 0.0, tried, f"no stable grasp among {tried} candidates", time.perf_counter() - started)
 
     def _kept_candidates(self, side: str, template: GraspTemplate, object_pose: TablePose, density: int) -> tuple[Pose, ...]:

@@ -6,10 +6,12 @@ grasp planned for that spot. Closed loop, execution stops after the hand has ret
 each slide (a phase of kind "retreat"), waits with the arm still until the object is at rest
 (a "rest" phase, at most the planner's `slide_rest_s`: re-planned right after the retreat, a
 bat released from its drag was still rolling and the grasp closed 1.5 cm from where it
-stopped), takes the object's actual pose from the simulation (as
-the paper's robot took it from its vision system) and asks the planner for a new plan from
-that pose and the robot's current configuration: another slide if the object is not in a final
-region, else the final grasp (Fig. 7b). When the rest of the plan is a grasp where the object
+stopped), takes the object's actual pose from the simulation (as the paper's robot took it
+from its vision system) and asks the planner for a new plan from that pose and the robot's
+current configuration: another slide if the object is not in a final region, else the final
+grasp (Fig. 7b). Each re-plan tries the grasp of the plan being executed first
+(`planned_grasp`, `Planner.plan(prefer=...)`): the object lies within a few mm of where that
+plan put it (Table 2, 18 poses: median 1 mm, 90th percentile 4.6 mm). When the rest of the plan is a grasp where the object
 lies outside any final region (after a §4.2 partial slide, the planner found no slide into F
 and grasped in place), only that grasp is re-planned (`Planner.plan(in_place=True)`), and the
 whole plan only if no grasp is found there: re-planned from scratch, such a plan tried new
@@ -29,14 +31,40 @@ import numpy as np
 
 from pregrasp.plan import Plan
 from pregrasp.planner import Planner
+from pregrasp.grasp.search import PreferredGrasp
 from pregrasp.motion.trajectory import JointTrajectory
 from pregrasp.sim.execute import REST_KIND, Disturbance, ExecutionRecord, Observer, Phase, PhaseRecord, execute
 from pregrasp.sim.judge import Rectangle, Verdict, judge
 from pregrasp.sim.run_plan import sim_phases
+from pregrasp.world.kinematics import SceneQuery
 from pregrasp.world.scene import Scene, table_pose_of
 
 Nudge = Callable[[mujoco.MjData], None]
 """Changes the simulation state after each slide, before re-planning (tests: move the object)."""
+
+
+def planned_grasp(scene: Scene, plan: Plan, query: SceneQuery | None = None) -> PreferredGrasp | None:
+    """The grasp a plan makes, as a `PreferredGrasp`: the palms where its last phase of kind
+    "grasp" leaves them (forward kinematics of the plan's joint values there), in the frame of
+    the object where that grasp was found (`Plan.grasp_object_pose`: a slide's goal, when the
+    grasp was then checked in physics where the slide leaves the object; else the final pose),
+    and then, in that case, the palms as planned; None for a failed plan or one without a grasp phase."""
+    if not plan.success or plan.final_pose is None or not plan.grasp_type:
+        return None
+    names = {n: i for i, n in enumerate(scene.joint_names)}
+    q = np.array([plan.initial_configuration[n] for n in scene.joint_names])
+    at_grasp = None
+    for phase in plan.phases:
+        q[[names[n] for n in phase.trajectory.joint_names]] = phase.trajectory.end
+        if phase.kind == "grasp":
+            at_grasp = q.copy()
+    if at_grasp is None:
+        return None
+    query = query if query is not None else SceneQuery(scene)
+    query.set_configuration(at_grasp, plan.final_pose)
+    found_at = plan.grasp_object_pose or plan.final_pose
+    return PreferredGrasp.from_world(plan.grasp_type, {s: query.palm_pose(s) for s in plan.hands}, found_at,
+                                     keep_planned=found_at != plan.final_pose)
 
 
 @dataclass(frozen=True, eq=False)
@@ -55,6 +83,7 @@ def execute_closed_loop(scene: Scene, plan: Plan, planner: Planner, disturbance:
     replans: list[Plan] = []
     notes: list[str] = []
     region = plan.final_region if plan.slid else None
+    query = SceneQuery(scene)  # for `planned_grasp`
     current = plan  # the plan being executed
     retreats = 0  # its retreats done
 
@@ -81,16 +110,17 @@ def execute_closed_loop(scene: Scene, plan: Plan, planner: Planner, disturbance:
             notes.append("after a slide the object is tilted: the rest of the plan goes on unchanged")
             return None
         new = None
+        prefer = planned_grasp(scene, current, query)  # checked first: the object lies within mm of where it was planned
         slides_left = sum(p.kind == "retreat" for p in current.phases) - retreats  # each slide ends in a retreat
         if current.final_region is None and slides_left <= 0:  # the rest: a grasp in place
-            new = planner.plan(pose, plan.strategy, plan.seed, start=command, in_place=True)
+            new = planner.plan(pose, plan.strategy, plan.seed, start=command, in_place=True, prefer=prefer)
             if not new.success:
                 replans.append(new)
                 notes.append(f"re-planned the grasp in place at ({pose.x:.3f}, {pose.y:.3f}, {pose.yaw:.2f}): failed; "
                              "the whole plan is re-planned")
                 new = None
         if new is None:
-            new = planner.plan(pose, plan.strategy, plan.seed, start=command)
+            new = planner.plan(pose, plan.strategy, plan.seed, start=command, prefer=prefer)
         replans.append(new)
         if not new.success:
             notes.append(f"re-planned from ({pose.x:.3f}, {pose.y:.3f}, {pose.yaw:.2f}): failed ({new.failure[:200]}); "
