@@ -40,6 +40,7 @@ import mujoco
 import numpy as np
 
 from pregrasp.adapt.preshapes import HAND_FRICTION  # the hand's friction μ the grasps are rated with
+from pregrasp.adapt.starting_poses import object_frame
 from pregrasp.grasp.closing import close_fingers
 from pregrasp.knowledge.schema import GraspType
 from pregrasp.grasp.contacts import GraspContact, carries_weight, grasp_contacts, grasp_epsilon
@@ -144,14 +145,13 @@ class PreferredGrasp:
         """From palms in the world for the object at `object_pose`; `keep_planned` also tries
         the palms where they are (a plan checks in physics the grasp found at a slide's goal
         where the slide leaves the object, without moving it along)."""
-        rot, origin = yaw_rotation(object_pose.yaw), np.array([object_pose.x, object_pose.y, 0.0])
-        return PreferredGrasp(grasp_type, {s: Pose(rot.T @ (p.pos - origin), rot.T @ p.rot) for s, p in palms.items()},
-                              dict(palms) if keep_planned else None)
+        to_object = object_frame(object_pose, 0.0).inverse()
+        return PreferredGrasp(grasp_type, {s: to_object.compose(p) for s, p in palms.items()}, dict(palms) if keep_planned else None)
 
     def at(self, object_pose: TablePose) -> dict[str, Pose]:
         """The palm poses in the world for the object at `object_pose`."""
-        rot, origin = yaw_rotation(object_pose.yaw), np.array([object_pose.x, object_pose.y, 0.0])
-        return {s: Pose(origin + rot @ p.pos, rot @ p.rot) for s, p in self.palms.items()}
+        frame = object_frame(object_pose, 0.0)
+        return {s: frame.compose(p) for s, p in self.palms.items()}
 
     def tries(self, object_pose: TablePose) -> list[dict[str, Pose]]:
         """The palm poses to try, in order: moved with the object to `object_pose`, then as planned."""
@@ -936,12 +936,9 @@ class GraspSearch:
             for palms in preferred.tries(object_pose)[:limit]:
                 tried += 1
                 self.query.set_configuration(home)
-                result = self._evaluate(template, palms)
-                if result == CHECKS_USED_UP:
-                    return GraspResult(False, template.name, (), (), 0.0, tried, f"no stable grasp among {tried} candidates ({CHECKS_USED_UP})", time.perf_counter() - started)
-                if result is not None:
-                    eps, contacts, hands = result
-                    return GraspResult(True, template.name, tuple(hands), contacts, eps, tried, "", time.perf_counter() - started, object_pose)
+                ended = self._ended(template, self._evaluate(template, palms), tried, started, object_pose)
+                if ended is not None:
+                    return ended
         mirror = self._side_normals(template.approach[lead], object_pose)[0]  # the lead's side: what the hands are mirrored across
         for density in range(1, self.config.refinements + 2):
             per_hand = {side: self._kept_candidates(side, template, object_pose, density) for side in template.hands}
@@ -958,14 +955,22 @@ class GraspSearch:
                 for other in template.hands[1:]:
                     # the other hand mirrors the lead's palm through the object's vertical plane
                     palms[other] = self._mirror_palm(palm, object_pose, mirror) if i < len(per_hand[other]) else per_hand[other][0]
-                result = self._evaluate(template, palms)
-                if result == CHECKS_USED_UP:  # no grasp found from here on could be confirmed
-                    return GraspResult(False, template.name, (), (), 0.0, tried, f"no stable grasp among {tried} candidates ({CHECKS_USED_UP})", time.perf_counter() - started)
-                if result is not None:
-                    eps, contacts, hands = result
-                    return GraspResult(True, template.name, tuple(hands), contacts, eps, tried, "", time.perf_counter() - started,
-                                       object_pose)
+                ended = self._ended(template, self._evaluate(template, palms), tried, started, object_pose)
+                if ended is not None:
+                    return ended
         return GraspResult(False, template.name, (), (), 0.0, tried, f"no stable grasp among {tried} candidates", time.perf_counter() - started)
+
+    @staticmethod
+    def _ended(template: GraspTemplate, result, tried: int, started: float, object_pose: TablePose) -> GraspResult | None:
+        """The search's result once a candidate's evaluation (`_evaluate`) ends it: the grasp
+        found, or the physics checks used up (no grasp found from here on could be confirmed);
+        None to go on with the next candidate."""
+        if result == CHECKS_USED_UP:
+            return GraspResult(False, template.name, (), (), 0.0, tried, f"no stable grasp among {tried} candidates ({CHECKS_USED_UP})", time.perf_counter() - started)
+        if result is None:
+            return None
+        eps, contacts, hands = result
+        return GraspResult(True, template.name, tuple(hands), contacts, eps, tried, "", time.perf_counter() - started, object_pose)
 
     def _kept_candidates(self, side: str, template: GraspTemplate, object_pose: TablePose, density: int) -> tuple[Pose, ...]:
         """`candidates`, kept for the last `KEPT_CANDIDATE_LISTS` (side, template name, object pose,

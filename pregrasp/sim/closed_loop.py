@@ -11,8 +11,8 @@ from its vision system) and asks the planner for a new plan from that pose and t
 current configuration: another slide if the object is not in a final region, else the final
 grasp (Fig. 7b). Each re-plan tries the grasp of the plan being executed first
 (`planned_grasp`, `Planner.plan(prefer=...)`): the object lies within a few mm of where that
-plan put it (Table 2, 18 poses: median 1 mm, 90th percentile 4.6 mm). When the rest of the plan is a grasp where the object
-lies outside any final region (after a §4.2 partial slide, the planner found no slide into F
+plan put it (Table 2, 18 poses: median 1 mm, 90th percentile 4.6 mm). When the rest of the
+plan is a grasp where the object lies outside any final region (after a §4.2 partial slide, the planner found no slide into F
 and grasped in place), only that grasp is re-planned (`Planner.plan(in_place=True)`), and the
 whole plan only if no grasp is found there: re-planned from scratch, such a plan tried new
 slides, which fell short like the ones before (a bat at Table 2 poses 15 and 16, slid three

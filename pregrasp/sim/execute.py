@@ -688,11 +688,11 @@ def execute(
         if steps == 0:  # a single sample: a new command, no time
             runner.command[item.columns] = traj.positions[-1]
             runner.apply_command()
-        if item.phase.kind == REST_KIND:  # ends the phase, not the execution, once the object is still
-            records.append(runner.run(item.phase.name, item.phase.kind, item.side, steps, targets, item.columns, StillObject()))
+        resting = item.phase.kind == REST_KIND  # ends the phase, not the execution, once the object is still
+        records.append(runner.run(item.phase.name, item.phase.kind, item.side, steps, targets, item.columns,
+                                  StillObject() if resting else watch))
+        if resting:
             runner.watched = False
-        else:
-            records.append(runner.run(item.phase.name, item.phase.kind, item.side, steps, targets, item.columns, watch))
         if keys:
             cache.put(keys[k], model, runner, (settle, *records))
         if runner.watched or (stop is not None and stop(records[-1], settle.object_final)):

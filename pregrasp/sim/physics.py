@@ -44,8 +44,8 @@ dragged 15 cm by four pads pressing ~2.3 N in all, a CD (1.2 mm, 16 g) likewise,
 What a step costs (MuJoCo's timers, CPU time, a stapler plan: a one-handed slide and grasp).
 `mj_step` takes 70 µs with the hand in the air and 100–170 µs with it pressing or holding;
 Python (commands, samples) adds 8 %. Collision 22–35 µs (the broad phase 10; the narrow phase
-12–20, up to 8 µs of it the arms' self pairs, now off: below); constraints 16–71 µs; velocities 11; kinematics 8. The constraint
-rows: 48 dry-friction rows of the hands' joints (the Shadow Hand's frictionloss) always, 11–17
+12–20, up to 8 µs of it the arms' self pairs, now off: below); constraints 16–71 µs;
+velocities 11; kinematics 8. The constraint rows: 48 dry-friction rows of the hands' joints (the Shadow Hand's frictionloss) always, 11–17
 joint limits, 1–4 tendon limits and the contacts. Newton uses 1–6 iterations per step on
 average (at most 13 of the 100 allowed): tolerance 1e-6 or 1e-7 instead of 1e-8 costs the same
 within noise (0.98–1.04×) and moves the object up to 3 mm; the dense Jacobian is 1.3× slower.
