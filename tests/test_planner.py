@@ -308,3 +308,18 @@ def test_a_grasp_search_ends_when_its_physics_checks_are_used_up(cd_planner, cd_
     assert not result.success and result.reason.startswith("no stable grasp")
     assert planner.physics_checks_used == 0 and planner.grasps.rejections["physics check budget used up"] == 1
     assert result.grasp_type == "edge_pinch" and planner.grasp_candidates_used == result.candidates < 600
+
+
+def test_a_plan_file_without_or_with_a_broken_grasp_object_pose(cd_plan, tmp_path):
+    """`grasp_object_pose` is optional: a file written before it existed loads (None); one whose
+    pose lacks its yaw is refused naming the field, and the file is left as it was."""
+    data = cd_plan.to_dict()
+    older = tmp_path / "older.json"
+    older.write_text(json.dumps({k: v for k, v in data.items() if k != "grasp_object_pose"}))
+    assert Plan.load(older).grasp_object_pose is None
+    broken = tmp_path / "broken.json"
+    text = json.dumps({**data, "grasp_object_pose": {"x": 0.3, "y": -0.3}})
+    broken.write_text(text)
+    with pytest.raises(PlanFileError, match="'yaw' is missing"):
+        Plan.load(broken)
+    assert broken.read_text() == text
