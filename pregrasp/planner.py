@@ -1201,14 +1201,16 @@ class _TrajectoryBuilder:
         object out of the grip, so the arm alone carries the palm)."""
         base = arm_ik(self.robot, side)
         solver = copy.copy(base)
-        model = copy.copy(base.model)
         limits = base.limits.copy()
+        held = mink.ConfigurationLimit(base.model)  # the bounds of the shared model, then narrowed (no model copy)
+        held.lower, held.upper = held.lower.copy(), held.upper.copy()
         for i, name in enumerate(base.joint_names):
             if name in self.robot.wrist_joints(side):
                 limits[i] = (q[i] - 1e-6, q[i] + 1e-6)
-                model.jnt_range[model.joint(name).id] = limits[i]
+                adr = base.model.jnt_qposadr[base.model.joint(name).id]
+                held.lower[adr], held.upper[adr] = limits[i]
         solver.limits = limits
-        solver.mink_limits = [mink.ConfigurationLimit(model)]
+        solver.mink_limits = [held]
         return solver
 
     def _robot_contacts(self) -> set[tuple[str, str]]:
