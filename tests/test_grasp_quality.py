@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pregrasp.grasp.quality import contact_wrenches, epsilon_of_wrenches, ferrari_canny_epsilon, tangent_basis
+from pregrasp.grasp.quality import contact_wrenches, epsilon_of_wrenches, ferrari_canny_epsilon, support_below, tangent_basis
 
 
 def _cube_face_contacts(half: float = 0.05) -> tuple[np.ndarray, np.ndarray]:
@@ -21,6 +21,38 @@ def _cube_face_contacts(half: float = 0.05) -> tuple[np.ndarray, np.ndarray]:
 
 def test_cross_polytope():
     assert epsilon_of_wrenches(np.vstack([np.eye(6), -np.eye(6)])) == pytest.approx(1 / np.sqrt(6), abs=1e-9)
+
+
+def test_support_below_finds_a_face_below_the_floor_and_never_one_that_is_not():
+    cross = np.vstack([np.eye(6), -np.eye(6)])  # epsilon 1/sqrt(6) = 0.408
+    assert support_below(cross, 0.3) is None
+    assert epsilon_of_wrenches(cross, floor=0.3) == pytest.approx(1 / np.sqrt(6), abs=1e-9)
+    shifted = cross + np.array([1.5, 0, 0, 0, 0, 0])  # the origin lies outside, 0.5 beyond the face x = 1
+    support = support_below(shifted, 0.01)
+    assert support is not None and support == pytest.approx(-0.5, abs=1e-6)
+    tight = cross.copy()
+    tight[1] *= 0.005  # the +y vertex moves to 0.005 e_y: the faces around it pass within 0.005 of the origin
+    assert epsilon_of_wrenches(tight) < 0.01
+    assert epsilon_of_wrenches(tight, floor=0.01) < 0.01
+
+
+def test_a_floor_changes_no_verdict_against_it(rng):
+    """Random cube grasps: with a floor, epsilon is below it exactly when the full computation says so,
+    and equal to it whenever it reaches the floor."""
+    points, normals = _cube_face_contacts()
+    verdicts = set()
+    for _ in range(60):
+        keep = rng.permutation(6)[: rng.integers(3, 7)]
+        p = points[keep] + rng.normal(scale=0.02, size=(len(keep), 3))
+        n = normals[keep] + rng.normal(scale=0.3, size=(len(keep), 3))
+        w = contact_wrenches(p, n, 0.5, np.zeros(3), 0.05)
+        full, floored = epsilon_of_wrenches(w), epsilon_of_wrenches(w, floor=0.05)
+        assert (full < 0.05) == (floored < 0.05)
+        assert floored >= full - 1e-12
+        if full >= 0.05:
+            assert floored == full
+        verdicts.add(full < 0.05)
+    assert verdicts == {True, False}  # both kinds were tested
 
 
 @pytest.mark.parametrize(("edges", "expected"), [(8, 0.40825), (4, 0.28868)])

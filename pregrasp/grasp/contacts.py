@@ -127,15 +127,16 @@ def object_centre_and_length(query: SceneQuery) -> tuple[np.ndarray, float]:
     return query.data.xipos[body].copy(), float(np.linalg.norm(extents) / 2)
 
 
-def grasp_epsilon(query: SceneQuery, contacts: Sequence[GraspContact], friction: float, edges: int = 8) -> float:
-    """Ferrari–Canny epsilon of the contacts on the object in `query`."""
+def grasp_epsilon(query: SceneQuery, contacts: Sequence[GraspContact], friction: float, edges: int = 8, floor: float = 0.0) -> float:
+    """Ferrari–Canny epsilon of the contacts on the object in `query` (with `floor`: an upper
+    bound below `floor` when epsilon is shown to lie below it, `epsilon_of_wrenches`)."""
     if len(contacts) < 2:
         return 0.0
     centre, length = object_centre_and_length(query)
     wrenches = contact_wrenches(
         np.array([c.point for c in contacts]), np.array([c.normal for c in contacts]), friction, centre, length, edges
     )
-    return epsilon_of_wrenches(wrenches)
+    return epsilon_of_wrenches(wrenches, floor)
 
 
 def carries_weight(query: SceneQuery, contacts: Sequence[GraspContact], friction: float, edges: int = 8) -> bool:

@@ -900,7 +900,7 @@ class GraspSearch:
         if len(contacts) < 2:
             self._reject("fewer than 2 contacts")
             return None
-        eps = grasp_epsilon(self.query, contacts, template.hand_friction)
+        eps = grasp_epsilon(self.query, contacts, template.hand_friction, floor=self.config.min_epsilon)
         if eps < self.config.min_epsilon:
             self._reject("no force closure")
             return None
