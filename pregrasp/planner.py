@@ -85,10 +85,17 @@ class PlannerConfig:
     lift_height: float = 0.15  # m
     retreat: float = 0.06  # m, palm back from the object after the slide
     # the lift at 10 cm/s: at 5 cm/s the same plans (11 Table 2 plans lifted at both) simulated 8 %
-    # longer. The slide stays at 5 cm/s: at 10 cm/s (12 % less simulated) a bat released from its
-    # drag rolled on 2.4 cm while the arm moved to the grasp, and the grasp re-planned after the
-    # retreat closed on air (Table 2 bat 4 and 5; a ruler at pose 4 ended its slide outside the band)
-    slide_speed: float = 0.05  # m/s of the object during the slide
+    # longer. A slide cruises at 10 cm/s but starts and ends at 5 cm/s (`slide_step_times`): at
+    # 10 cm/s throughout, a bat released from its drag rolled on 2.4 cm while the arm moved to the
+    # grasp, and the grasp re-planned after the retreat closed on air (Table 2 bat 4 and 5; a ruler
+    # at pose 4 ended its slide outside the band); slowed for its last 5 cm, the three were
+    # confirmed. A slide that falls short of F in physics is played again at 5 cm/s throughout
+    # (`SlidePlan.slow`): a 1.1 kg food container dragged 33 cm by its lid's top at 10 cm/s
+    # slipped out from under the pads and stopped 17 cm short; at 5 cm/s it arrived
+    slide_speed: float = 0.1  # m/s of the object during the slide, between its slow start and end
+    slide_slow_speed: float = 0.05  # m/s over the first `slide_slow_start` and the last `slide_slow_end`, and of a slow slide throughout
+    slide_slow_start: float = 0.02  # m: the pads take up the drag
+    slide_slow_end: float = 0.05  # m: the object arrives slowly and stops where the pads let go
     lift_speed: float = 0.1  # m/s of the palms during the lift
     squeeze: float = 0.2  # rad: grasp fingers commanded past contact along their closing direction so the servos grip
     palm_press: float = 0.01  # m: with two hands, the palms are commanded at least this far into the object along their normals
@@ -139,6 +146,8 @@ Performed = tuple[AdaptedPreshape, SlidePlan, TablePose]
 """A slide of a plan: the adapted preshape, the slide, and where the object lies after it (the
 physics prediction with `physics_check`, else the slide's end)."""
 
+
+SLIDES_USED_UP = "the plan's budget of slides in physics is used up"
 
 LIFT_ABORT_MARGIN_M = 0.01
 """A physics check's lift ends early once the object, slipping no further, would end this far
@@ -546,7 +555,7 @@ class Planner:
                 self.grasp_candidates_used = used
 
     def _physics_slides(self, start_pose: TablePose, slides: Sequence[Performed], seed: int,
-                        region: RegionBounds | None = None) -> tuple[bool, TablePose]:
+                        region: RegionBounds | None = None, replay: bool = False) -> tuple[bool, TablePose]:
         """Execute the plan's slide phases (`_TrajectoryBuilder.slide_phases`) in physics, with
         the object at `start_pose`, as `pregrasp.sim` will (from the end of the first slide's free
         approach, `_play_slides`): (whether the last slide ended in `region` the way the judge
@@ -558,11 +567,11 @@ class Planner:
         50 cm), the fingers bend back, the arm lags, and making and breaking contact pushes the
         object (the tin: 4 cm away before the slide starts)."""
         key = (start_pose, tuple(l for _, _, l in slides[:-1]),
-               *((a.name, s.object_poses[0], s.target, s.reached, s.lag, *(tuple(np.round(p[-1], 6)) for p in s.arm_paths.values()))
+               *((a.name, s.object_poses[0], s.target, s.reached, s.lag, s.slow, *(tuple(np.round(p[-1], 6)) for p in s.arm_paths.values()))
                  for a, s, _ in slides))
         if key not in self._physics_landings:  # the same slide again (the §4.6 attempts may pick the same target)
             try:
-                self._physics_landings[key] = self._play_slides(start_pose, slides, seed)
+                self._physics_landings[key] = self._play_slides(start_pose, slides, seed, replay)
             except PlanningFailure as failure:
                 self._physics_landings[key] = str(failure)
         record = self._physics_landings[key]
@@ -576,14 +585,19 @@ class Planner:
             raise PlanningFailure("in physics the slide tipped the object over")
         return bool(ended_in), landed
 
-    def _play_slides(self, start_pose: TablePose, slides: Sequence[Performed], seed: int) -> ExecutionRecord:
-        """The slide phases executed in physics (`_physics_slides`)."""
-        if self.physics_slides_used >= self.caps.physics_slides:
-            raise PlanningFailure("the plan's budget of slides in physics is used up")
+    def _play_slides(self, start_pose: TablePose, slides: Sequence[Performed], seed: int, replay: bool = False) -> ExecutionRecord:
+        """The slide phases executed in physics (`_physics_slides`). A `replay` (the last slide
+        played again slowly, `_played`) is part of that slide's attempt: it does not count
+        against the budget of slides in physics, so at most that many replays come on top."""
+        if not replay and self.physics_slides_used >= self.caps.physics_slides:
+            raise PlanningFailure(SLIDES_USED_UP)
         builder = _TrajectoryBuilder(self, seed)
         builder.slide_phases(start_pose, slides)
-        self.physics_slides_used += 1
-        self.stats["physics_slides"] = self.physics_slides_used
+        if replay:
+            self.stats["slow_replays"] = self.stats.get("slow_replays", 0) + 1
+        else:
+            self.physics_slides_used += 1
+            self.stats["physics_slides"] = self.physics_slides_used
         # the first slide's free approach (shape the preshape, move there, let the servos arrive)
         # is planned clear of the object, which rests untouched meanwhile: physics starts where it
         # ends, as the physics check starts at the grasp approach (a stapler's 8 of 19 s simulated)
@@ -613,7 +627,7 @@ class Planner:
         and each slide then tipped the stapler over)."""
         goal = slide.target
         landings: list[tuple[float, SlidePlan, TablePose]] = []
-        ended_in, landed = self._physics_slides(start_pose, [*performed, (adapted, slide, goal)], seed, bounds)
+        slide, ended_in, landed = self._played(start_pose, performed, adapted, slide, goal, bounds, seed)
         grasp = self._grasp_after(types, slide, goal, started)  # the slide has left the object upright
         if not grasp.success:
             return slide, goal, grasp
@@ -640,6 +654,35 @@ class Planner:
         _, slide, landed = nearest
         raise FellShort(f"in physics the slide leaves the object at ({landed.x:.3f}, {landed.y:.3f}), outside the final region", slide, landed)
 
+    def _played(self, start_pose: TablePose, performed: Sequence[Performed], adapted: AdaptedPreshape, slide: SlidePlan,
+                goal: TablePose, bounds: RegionBounds, seed: int) -> tuple[SlidePlan, bool, TablePose]:
+        """`_physics_slides` of the slide at its cruise speed; when that leaves the object outside
+        F (or tips it over), the slide played at the slow speed throughout (`SlidePlan.slow`)
+        instead, if that ends in F or nearer to it. (the slide as played, ended in F, landed)."""
+        def play(s: SlidePlan, replay: bool = False) -> tuple[bool, TablePose]:
+            return self._physics_slides(start_pose, [*performed, (adapted, s, goal)], seed, bounds, replay)
+
+        careful = replace(slide, slow=True)
+        try:
+            ended_in, landed = play(slide)
+        except PlanningFailure as failure:
+            if slide.slow or str(failure) == SLIDES_USED_UP:
+                raise
+            try:
+                return careful, *play(careful, replay=True)
+            except PlanningFailure:
+                raise failure from None
+        if slide.slow or (ended_in and bounds.contains(landed.x, landed.y)):
+            return slide, ended_in, landed
+        try:
+            slow_in, slow_landed = play(careful, replay=True)
+        except PlanningFailure:
+            return slide, ended_in, landed
+        if (slow_in and bounds.contains(slow_landed.x, slow_landed.y)) or \
+                bounds.distance(slow_landed.x, slow_landed.y) < bounds.distance(landed.x, landed.y):
+            return careful, slow_in, slow_landed
+        return slide, ended_in, landed
+
     def _approach_free(self, hands: Sequence[HandGrasp], object_pose: TablePose) -> bool:
         """Whether the opened hands at their approach poses are collision-free with the object at
         `object_pose`: the goal of the free motion to the grasp (`_TrajectoryBuilder.build`). A
@@ -664,6 +707,7 @@ class Planner:
             again = self._slide(adapted, current, bounds, None, target=aim, lag=lag)
             if not again.success:
                 continue
+            again = replace(again, slow=slide.slow)  # at the speed the slide it corrects was played
             try:
                 return (again, *self._physics_slides(start_pose, [*performed, (adapted, again, goal)], seed, bounds))
             except PlanningFailure:
@@ -928,13 +972,15 @@ class _TrajectoryBuilder:
     def _servo_limits(self, names: Sequence[str]) -> np.ndarray:
         return np.array([self.servo_speed.get(n, np.inf) for n in names])
 
-    def _through(self, name: str, kind: str, names: Sequence[str], waypoints: np.ndarray, step_time: float, object_moves: bool) -> None:
-        """Constant-rate motion through dense waypoints (a slide or a lift): each step takes at
-        least `step_time` and no joint exceeds its velocity limit."""
+    def _through(self, name: str, kind: str, names: Sequence[str], waypoints: np.ndarray,
+                 step_time: float | np.ndarray, object_moves: bool) -> None:
+        """Motion through dense waypoints (a slide or a lift): step k takes at least `step_time`
+        (one value for all steps, or one per step) and no joint exceeds its velocity limit."""
         vmax = np.minimum(velocity_limits(self.robot, names), self._servo_limits(names))
+        least = np.broadcast_to(np.asarray(step_time, dtype=float), (max(len(waypoints) - 1, 0),))
         samples = [waypoints[0]]
-        for a, b in zip(waypoints[:-1], waypoints[1:]):
-            duration = max(step_time, float(np.max(np.abs(b - a) / vmax)))
+        for a, b, t in zip(waypoints[:-1], waypoints[1:], least):
+            duration = max(float(t), float(np.max(np.abs(b - a) / vmax)))
             n = max(1, int(np.ceil(duration / self.dt)))
             samples += [a + (b - a) * k / n for k in range(1, n + 1)]
         self._append(name, kind, JointTrajectory.from_samples(tuple(names), np.array(samples), self.dt), object_moves)
@@ -1107,8 +1153,9 @@ class _TrajectoryBuilder:
                 np.concatenate([np.concatenate([pushed[s][k], self._vector(self.robot.finger_joints(s))]) for s in sides])
                 for k in range(len(slide.object_poses))
             ])
-            step = float(np.hypot(slide.object_poses[1].x - slide.object_poses[0].x, slide.object_poses[1].y - slide.object_poses[0].y)) if len(slide.object_poses) > 1 else 0.0
-            self._through("slide", "slide", names, waypoints, max(step / cfg.slide_speed, self.dt), object_moves=True)
+            cruise = cfg.slide_slow_speed if slide.slow else cfg.slide_speed
+            times = slide_step_times(slide.object_poses, cruise, cfg.slide_slow_speed, cfg.slide_slow_start, cfg.slide_slow_end)
+            self._through("slide", "slide", names, waypoints, np.maximum(times, self.dt), object_moves=True)
             self._dwell("arrive at slide end", "slide", names)
             # open away from the object (the template may lie inside it: returning there would press harder)
             self._straight("release", "release", names,
@@ -1304,6 +1351,19 @@ def _servo_gains(scene: Scene, robot) -> dict[str, float]:
         if joint.name in joints and m.actuator_gainprm[a, 0] > 0:
             out[joint.name] = float(m.actuator_gainprm[a, 0])
     return out
+
+
+def slide_step_times(poses: Sequence[TablePose], cruise: float, slow: float, slow_start: float, slow_end: float) -> np.ndarray:
+    """Per step of a slide's object path, its duration (s): the step's length over the object's
+    speed there, `slow` m/s over the first `slow_start` and the last `slow_end` m of the path
+    (the middle of the step decides) and `cruise` m/s between. Steps that only turn the object
+    last 0 s here (the joints' velocity limits time them)."""
+    xy = np.array([[p.x, p.y] for p in poses], dtype=float).reshape(-1, 2)
+    steps = np.hypot(*np.diff(xy, axis=0).T) if len(xy) > 1 else np.zeros(0)
+    along = np.concatenate([[0.0], np.cumsum(steps)])
+    middle = (along[:-1] + along[1:]) / 2
+    speed = np.where((middle < slow_start) | (along[-1] - middle < slow_end), slow, cruise)
+    return steps / speed
 
 
 def _servo_settle_time(scene: Scene, robot, factor: float = 5.0) -> float:

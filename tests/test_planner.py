@@ -323,3 +323,49 @@ def test_a_plan_file_without_or_with_a_broken_grasp_object_pose(cd_plan, tmp_pat
     with pytest.raises(PlanFileError, match="'yaw' is missing"):
         Plan.load(broken)
     assert broken.read_text() == text
+
+
+def test_slide_step_times_are_slow_at_both_ends_and_cruise_between():
+    """A 30 cm straight slide in 1 cm steps: 2 steps at 5 cm/s, 23 at 10 cm/s, the last 5 at 5 cm/s."""
+    from pregrasp.planner import slide_step_times
+
+    path = [TablePose(0.6 - 0.01 * k, -0.3, 0.2) for k in range(31)]
+    times = slide_step_times(path, cruise=0.1, slow=0.05, slow_start=0.02, slow_end=0.05)
+    assert times == pytest.approx([0.2] * 2 + [0.1] * 23 + [0.2] * 5)
+    assert times.sum() == pytest.approx(3.7)
+    turn = slide_step_times([TablePose(0.5, 0.0, 0.0), TablePose(0.5, 0.0, 0.05)], 0.1, 0.05, 0.02, 0.05)
+    assert turn == pytest.approx([0.0])  # a pure turn: the joints' velocity limits time it
+
+
+def _slide_phase(plan: Plan):
+    (slide,) = [p for p in plan.phases if p.name == "slide"]
+    return slide
+
+
+@pytest.mark.parametrize("cruise_lands_in_f", [True, False])
+def test_a_slide_that_falls_short_at_cruise_speed_is_played_again_slowly(monkeypatch, cruise_lands_in_f):
+    """The physics outcome is scripted (cruise: in F or left where it lay; slow: at its target):
+    every cruise slide that falls short is replayed slowly at once (a replay, outside the budget
+    of slides in physics), none that lands in F is, and the plan then slides at 5 cm/s throughout."""
+    planner = Planner(scene_for(load_library_object("cd")), load_database())
+    played = []
+
+    def scripted(self, start_pose, slides, seed, region=None, replay=False):
+        slide = slides[-1][1]
+        played.append((slide.slow, replay))
+        return (True, slide.target) if slide.slow or cruise_lands_in_f else (False, start_pose)
+
+    monkeypatch.setattr(Planner, "_physics_slides", scripted)
+    monkeypatch.setattr(Planner, "_physics_check", lambda self, hands, pose: None)
+    plan = planner.plan(CD_MID_TABLE, "pregrasp", seed=0)
+    assert plan.success, plan.failure
+    length = float(np.hypot(plan.final_pose.x - CD_MID_TABLE.x, plan.final_pose.y - CD_MID_TABLE.y))
+    duration = _slide_phase(plan).trajectory.duration
+    cruise, slow = played.count((False, False)), played.count((True, True))
+    assert cruise + slow == len(played)  # a replay is always slow
+    if cruise_lands_in_f:
+        assert slow == 0
+        assert duration < 0.8 * length / planner.config.slide_slow_speed
+    else:
+        assert played == [(False, False), (True, True)] * cruise
+        assert duration >= 0.99 * length / planner.config.slide_slow_speed

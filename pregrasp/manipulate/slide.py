@@ -64,6 +64,7 @@ class SlidePlan:
     valid_fraction: float  # of the path that satisfied C_M
     reason: str
     lag: tuple[float, float] = (0.0, 0.0)  # m (x, y): how far the object is expected to trail the hand at the end
+    slow: bool = False  # executed at the planner's slow slide speed throughout (its fallback when the cruise falls short in physics)
 
     @property
     def expected_end(self) -> TablePose:
