@@ -116,11 +116,10 @@ class PlannerConfig:
     # the other targets and the grasp in place were never searched)
     search_physics_checks: int = 6
     physics_rise: float = 0.8  # the check passes when the object rose this fraction of `lift_height` and stayed up
-    # s the check holds the object after the lift at most: as long as the judge does (a stapler held
-    # 0.5 s slid out during the judge's 2 s); it ends once the object is still in the hand
-    # (`StillObject`: < 0.2 mm in 0.2 s; over 56 lifted checks of 26 Table 2 plans, 51 ended early,
-    # 1.25 s sooner on average, and every one of them was held for the whole 2 s; the one that
-    # fell dropped 13 cm in its first 0.5 s, and objects creeping 2-6 mm/s in a CD's or ruler's pinch hold the whole 2 s)
+    # s the check holds the object after the lift: as long as the judge does (a stapler held 0.5 s
+    # slid out during the judge's 2 s). Not ended once the object is still: a stapler at Table 2
+    # pose 8 hung 10.7 mm up, moving 0.06 mm per 0.2 s from 0.5 to 1.2 s into the hold (a grasp
+    # that held moved 0.04), then fell 13.5 cm
     physics_hold_s: float = 2.0
     physics_slides: int = 6  # slides executed in physics per plan at most (with `physics_check`)
     slide_corrections: int = 2  # a slide that falls short in physics is aimed past its target by the shortfall this often
@@ -784,8 +783,7 @@ class Planner:
         """Close, squeeze and lift a kinematically stable grasp in physics (`pregrasp.sim`, the
         judge's contact model): the hands start at their approach poses with the fingers open and
         the object at rest at `object_pose`; the phases are the plan's own (approach, dwell,
-        `grasp_tail`, the whole lift) and a hold of at most `physics_hold_s`, ended once the object is
-        still in the hand. Fails when the object rose less than `physics_rise` of it
+        `grasp_tail`, the whole lift) and a hold of `physics_hold_s`. Fails when the object rose less than `physics_rise` of it
         (the kinematic test assumes rigid contacts at the planned points; in physics the pads
         squeeze, roll and slip). Returns the reason it failed, or None."""
         key = (round(object_pose.x, 4), round(object_pose.y, 4), round(object_pose.yaw, 4),
@@ -839,7 +837,7 @@ class Planner:
             return best < cfg.physics_rise * cfg.lift_height - LIFT_ABORT_MARGIN_M
 
         record = execute(self.scene, phases, initial, object_pose, settle_s=0.02, hold_s=cfg.physics_hold_s, disturbance=None,
-                         stop=unlifted, watch=falling_behind, hold_until_still=True)
+                         stop=unlifted, watch=falling_behind)
         verdict = judge(record)  # the judge's own lifted and held tests, and at least `physics_rise` of the lift
         rise = float(record.hold.object_final[2] - record.rest_pose[2])
         if not verdict.lifted or rise < cfg.physics_rise * cfg.lift_height:
