@@ -564,7 +564,8 @@ class Planner:
         The kinematic slide assumes the object moves rigidly with the hand; in physics the pads
         creep under the drag (a 0.45 kg tin pulled by its lid slipped 8 cm in the hand over
         50 cm), the fingers bend back, the arm lags, and making and breaking contact pushes the
-        object (the tin: 4 cm away before the slide starts)."""
+        object (the tin: 4 cm away before the slide starts). A `replay` does not count against
+        the budget of slides in physics (`_play_slides`)."""
         key = (start_pose, tuple(l for _, _, l in slides[:-1]),
                *((a.name, s.object_poses[0], s.target, s.reached, s.lag, s.slow, *(tuple(np.round(p[-1], 6)) for p in s.arm_paths.values()))
                  for a, s, _ in slides))
@@ -634,7 +635,7 @@ class Planner:
         for k in range(self.config.slide_corrections + 1):
             if nearest is None or bounds.distance(landed.x, landed.y) < nearest[0]:
                 nearest = (bounds.distance(landed.x, landed.y), slide, landed)
-            if ended_in and bounds.contains(landed.x, landed.y):
+            if _landed_in(bounds, ended_in, landed):
                 if self._approach_free(grasp.hands, landed) and self._physics_check(grasp.hands, landed) is None:
                     return slide, landed, grasp
                 landings.append((float(np.hypot(landed.x - goal.x, landed.y - goal.y)), slide, landed))
@@ -658,29 +659,28 @@ class Planner:
         """`_physics_slides` of the slide at its cruise speed; when that leaves the object outside
         F (or tips it over), the slide played at the slow speed throughout (`SlidePlan.slow`)
         instead, if that ends in F or nearer to it. (the slide as played, ended in F, landed)."""
-        def play(s: SlidePlan, replay: bool = False) -> tuple[bool, TablePose]:
-            return self._physics_slides(start_pose, [*performed, (adapted, s, goal)], seed, bounds, replay)
-
         careful = replace(slide, slow=True)
+
+        def play(s: SlidePlan) -> tuple[SlidePlan, bool, TablePose]:
+            return s, *self._physics_slides(start_pose, [*performed, (adapted, s, goal)], seed, bounds, replay=s is careful)
+
         try:
-            ended_in, landed = play(slide)
+            cruised = play(slide)
         except PlanningFailure as failure:
             if slide.slow or str(failure) == SLIDES_USED_UP:
                 raise
             try:
-                return careful, *play(careful, replay=True)
+                return play(careful)
             except PlanningFailure:
                 raise failure from None
-        if slide.slow or (ended_in and bounds.contains(landed.x, landed.y)):
-            return slide, ended_in, landed
+        if slide.slow or _landed_in(bounds, *cruised[1:]):
+            return cruised
         try:
-            slow_in, slow_landed = play(careful, replay=True)
+            slowed = play(careful)
         except PlanningFailure:
-            return slide, ended_in, landed
-        if (slow_in and bounds.contains(slow_landed.x, slow_landed.y)) or \
-                bounds.distance(slow_landed.x, slow_landed.y) < bounds.distance(landed.x, landed.y):
-            return careful, slow_in, slow_landed
-        return slide, ended_in, landed
+            return cruised
+        nearer = bounds.distance(slowed[2].x, slowed[2].y) < bounds.distance(cruised[2].x, cruised[2].y)
+        return slowed if _landed_in(bounds, *slowed[1:]) or nearer else cruised
 
     def _approach_free(self, hands: Sequence[HandGrasp], object_pose: TablePose) -> bool:
         """Whether the opened hands at their approach poses are collision-free with the object at
@@ -1349,6 +1349,12 @@ def _servo_gains(scene: Scene, robot) -> dict[str, float]:
         if joint.name in joints and m.actuator_gainprm[a, 0] > 0:
             out[joint.name] = float(m.actuator_gainprm[a, 0])
     return out
+
+
+def _landed_in(bounds: RegionBounds, ended_in: bool, landed: TablePose) -> bool:
+    """Whether a slide played in physics left the object in F: the judge's reading at the end of
+    the slide (`ended_in`) and where it rests after the retreat (`landed`) both inside `bounds`."""
+    return ended_in and bounds.contains(landed.x, landed.y)
 
 
 def slide_step_times(poses: Sequence[TablePose], cruise: float, slow: float, slow_start: float, slow_end: float) -> np.ndarray:
