@@ -105,6 +105,12 @@ class PlannerConfig:
     # under the lift (a 1.5 kg book at 2x: 12 N on the right hand, it rose 3.3 cm of 15 and slid out;
     # at 3x: 24 N, lifted 13 cm and held; Table 2, 18 poses: the book confirmed at 12 -> 17, the food container 17 -> 17)
     palm_force_safety: float = 3.0
+    # free motions keep every robot geom this far from the object (contacts the motion allows
+    # apart), or, when their start or goal is nearer, merely out of it: in physics a fingertip
+    # hangs up to ~4 mm off its planned place (the J0 coupling's slack) and the arms lag along
+    # curved paths. A path that grazed a cookie tin (0 mm, kinematically free) caught it with the
+    # little finger and dragged it 25 cm on the way to the grasp
+    move_clearance: float = 0.01
     arm_speed: float = 0.5  # free and approach motions at this fraction of the joint velocity limits (the servos lag v × damping / kp and saturate)
     press: float = 0.2  # rad: slide fingers commanded past contact into the object so that they press while dragging
     adaptation_preshapes: int = 4  # adapted preshapes tried, best first
@@ -961,8 +967,16 @@ class _TrajectoryBuilder:
         start = self._vector(names)
         end = self._vector(names, goal)
         vmax, amax = self._motion_limits(names)
-        result = plan_motion(self.query, names, start, end, allow_object=allow, seed=self.seed, time_limit=self.p.config.motion_time_s,
-                             max_checks=self.p.config.motion_checks, dt=self.dt, vmax=vmax, amax=amax)
+        cfg = self.p.config
+
+        def motion(clearance: float):
+            return plan_motion(self.query, names, start, end, allow_object=allow, seed=self.seed, time_limit=cfg.motion_time_s,
+                               max_checks=cfg.motion_checks, dt=self.dt, vmax=vmax, amax=amax, object_clearance=clearance)
+
+        result = motion(cfg.move_clearance)
+        if not result.success and result.reason.startswith(("start configuration is invalid", "goal configuration is invalid")):
+            result = motion(0.0)  # its start or goal lies nearer the object than the clearance: as near as they are
+            self.p.stats["moves_without_clearance"] = self.p.stats.get("moves_without_clearance", 0) + 1
         if not result.success:
             raise PlanningFailure(f"no collision-free arm motion for '{name}': {result.reason}")
         self._append(name, kind, result.trajectory)

@@ -125,6 +125,34 @@ def test_allowed_finger_contacts_are_not_collisions(robot, box_scene):
     assert not any(c.kind == "robot-object" for c in query.collisions(allow_object=allowed))
 
 
+def test_a_clearance_counts_robot_geoms_near_the_object_and_leaves_the_model_as_it_was(robot, box_scene):
+    """The middle fingertip 6 mm above the box top: free, but within a 1 cm clearance (reported
+    as a negative depth, minus the gap) and not within 5 mm; allowed geoms never count, and the
+    object's geom margins are back to the model's after the query."""
+    query = SceneQuery(box_scene)
+    pose = TablePose(0.60, -0.35, 0.0)
+    query.set_object(pose)
+    ik = arm_ik(robot, "right")
+    top = box_scene.table.top_z + BOX_EXTENTS[2]
+    result = ik.solve(Pose(np.array([pose.x, pose.y, top + 0.25]), _palm_down_fingers_down()), restarts=8)
+    query.set_arm("right", result.q)
+    tips = {t.finger: t for t in query.fingertip_distances("right")}
+    target = Pose(query.palm_pose("right").pos - np.array([0, 0, tips["mf"].distance - 0.006]), _palm_down_fingers_down())
+    near = ik.solve(target, seed=result.q)
+    assert near.success
+    query.set_arm("right", near.q)
+    gap = min(t.distance for t in query.fingertip_distances("right"))
+    assert 0.005 < gap < 0.007
+    margins = box_scene.model.geom_margin.copy()
+    assert not query.in_collision()
+    assert not query.in_collision(object_clearance=0.005)
+    found = query.collisions(object_clearance=0.01)
+    assert found and all(c.kind == "robot-object" and -0.01 < c.depth < 0 for c in found)
+    assert min(-c.depth for c in found) == pytest.approx(gap, abs=2e-4)
+    assert not query.in_collision(allow_object=query.hand_geoms("right"), object_clearance=0.01)
+    assert np.array_equal(box_scene.model.geom_margin, margins)
+
+
 def test_distances_to_a_many_part_object_and_the_table_are_exact_within_their_bound(robot, rng):
     """A CD (16 convex parts, a convex-hull support geom): with the palm at heights from inside
     the table to 5 cm above the disc, every hand geom's `geom_distance` equals the least distance

@@ -131,6 +131,23 @@ def test_motion_around_a_wall_needs_rrt_connect(wall):
     assert SubspaceChecker(query, names, max_step=HALF_STEP).path_valid(result.waypoints)
 
 
+def test_a_path_planned_with_a_clearance_keeps_it_along_the_whole_smoothed_motion(wall):
+    """Around the wall with 2 cm to spare: every sample of the smoothed path, at half the step,
+    keeps the robot 2 cm from the wall; a start nearer than that is refused, naming the gap."""
+    query, names, start, goal = wall
+    result = plan_motion(query, names, start, goal, seed=1, time_limit=5.0, object_clearance=0.02)
+    assert result.success, result.reason
+    assert SubspaceChecker(query, names, max_step=HALF_STEP, object_clearance=0.02).path_valid(result.waypoints)
+    assert SubspaceChecker(query, names, max_step=HALF_STEP, object_clearance=0.02).path_valid(result.trajectory.positions)
+    checker = SubspaceChecker(query, names)
+    near = next(q for q in (start + (goal - start) * k / 50 for k in range(50)) if not SubspaceChecker(query, names, object_clearance=0.02).is_valid(q))
+    assert checker.is_valid(near)  # free, only too near
+    refused = plan_path(query, names, near, goal, object_clearance=0.02)
+    assert not refused.success and refused.reason.startswith("start configuration is invalid") and "mm apart" in refused.reason
+    with pytest.raises(ValueError, match="object_clearance"):
+        SubspaceChecker(query, names, object_clearance=-0.01)
+
+
 def test_smoothed_paths_are_valid_at_half_the_step_and_shorter(wall):
     query, names, start, goal = wall
     fine = SubspaceChecker(query, names, max_step=HALF_STEP)

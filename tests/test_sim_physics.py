@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import mujoco
 import numpy as np
 import pytest
 
 from pregrasp.sim.execute import execute
-from pregrasp.sim.physics import DEFAULT_SETTINGS, PhysicsSettings, coupling_tendons, geom_groups, physics_model
+from pregrasp.sim.physics import (DEFAULT_SETTINGS, THICK_OBJECT_SETTINGS, PhysicsSettings, coupling_tendons, geom_groups, physics_model,
+                                  settings_for)
 from pregrasp.world.objects import load_library_object
 from pregrasp.world.scene import SUPPORT_GEOM, TABLE_GEOM, TablePose, scene_for
 from tests import sim_fixtures
@@ -27,6 +30,19 @@ def test_settings_go_to_a_cached_copy_and_leave_the_scene_alone():
     assert model.opt.impratio == 10.0
     assert model.opt.integrator == mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     assert not np.any(model.geom_priority)  # a priority geom would impose its friction on the hand
+
+
+def test_objects_thinner_than_a_centimetre_get_the_fine_step_and_the_others_the_coarse_one():
+    """A 0.76 mm card keeps the 1 ms step and 4 ms contacts; a 4 cm stapler gets 2 ms and 8 ms,
+    whose contacts still satisfy MuJoCo's two-step minimum; an execution records what it used."""
+    card, stapler = sim_fixtures.card_scene(), sim_fixtures.stapler_scene()
+    assert settings_for(card) is DEFAULT_SETTINGS and DEFAULT_SETTINGS.timestep == 0.001
+    assert settings_for(stapler) is THICK_OBJECT_SETTINGS
+    assert THICK_OBJECT_SETTINGS.timestep == 0.002 and THICK_OBJECT_SETTINGS.solref[0] == pytest.approx(4 * THICK_OBJECT_SETTINGS.timestep)
+    assert min(stapler.object.extents) >= 0.01 > min(card.object.extents)
+    plan = sim_fixtures.grasp_plan()
+    record = execute(stapler, plan.phases[:1], plan.initial_q, plan.object_pose, disturbance=None, hold_s=0.0)
+    assert record.settings is THICK_OBJECT_SETTINGS
 
 
 def _collide(m: mujoco.MjModel, a: int, b: int) -> bool:
@@ -56,7 +72,7 @@ def test_dropping_the_arms_self_pairs_leaves_an_execution_unchanged():
     scene = sim_fixtures.stapler_scene()
     plan = sim_fixtures.grasp_plan()
     with_pairs = execute(scene, plan.phases, plan.initial_q, plan.object_pose, disturbance=None,
-                         settings=PhysicsSettings(arm_self_collision=True))
+                         settings=dataclasses.replace(settings_for(scene), arm_self_collision=True))
     without = execute(scene, plan.phases, plan.initial_q, plan.object_pose, disturbance=None)
     assert np.array_equal(with_pairs.hold.object_pose, without.hold.object_pose)
     assert np.array_equal(with_pairs.phases[-1].palm_pose, without.phases[-1].palm_pose)

@@ -57,6 +57,7 @@ def plan_motion(
     dt: float = DEFAULT_DT,
     vmax: np.ndarray | None = None,
     amax: np.ndarray | None = None,
+    object_clearance: float = 0.0,
 ) -> MotionResult:
     """Plan, smooth and time a motion of `joint_names` from `start` to `goal` (see `plan_path`
     for the planning arguments). `vmax` / `amax` default to the robot's limits
@@ -66,7 +67,7 @@ def plan_motion(
     amax = acceleration_limits(robot, joint_names) if amax is None else np.asarray(amax, dtype=float)
     path = plan_path(
         query, joint_names, start, goal, allow_object=allow_object, seed=seed,
-        time_limit=time_limit, resolution=resolution, tolerance=tolerance, max_checks=max_checks,
+        time_limit=time_limit, resolution=resolution, tolerance=tolerance, max_checks=max_checks, object_clearance=object_clearance,
     )
     if not path.success:
         return MotionResult(False, None, path.reason, path, path.waypoints, path.planning_time_s, 0.0, 0.0, path.collision_checks)
@@ -74,7 +75,8 @@ def plan_motion(
     checks = path.collision_checks
     waypoints = np.asarray(path.waypoints)
     if len(waypoints) > 2:
-        checker = SubspaceChecker(query, joint_names, allow_object=allow_object, tolerance=tolerance, max_step=resolution)
+        checker = SubspaceChecker(query, joint_names, allow_object=allow_object, tolerance=tolerance, max_step=resolution,
+                                  object_clearance=object_clearance)
         try:
             waypoints = shortcut(checker, waypoints, attempts=shortcut_attempts, seed=seed)
         finally:

@@ -80,11 +80,13 @@ def plan_path(
     tolerance: float = 1e-4,
     planner_range: float | None = None,
     max_checks: int | None = None,
+    object_clearance: float = 0.0,
 ) -> PathResult:
     """A collision-free path of `joint_names` from `start` to `goal`.
 
     Valid states are inside the joint limits and free of penetrations deeper than `tolerance`
-    (m), contacts of `allow_object` geoms with the object excepted. `resolution` (m) is the
+    (m), contacts of `allow_object` geoms with the object excepted, and (with `object_clearance`
+    > 0) no other robot geom nearer the object than that (m). `resolution` (m) is the
     largest motion of any robot point between two checks along a segment. RRT-Connect gets
     `time_limit` seconds and, if given, `planner_range` (rad, its extension step; OMPL's
     default is 0.2 × the space's diagonal). `max_checks` also stops RRT-Connect after that
@@ -92,7 +94,8 @@ def plan_path(
     loaded machine. The query is left as it was.
     """
     t0 = time.perf_counter()
-    checker = SubspaceChecker(query, joint_names, allow_object=allow_object, tolerance=tolerance, max_step=resolution)
+    checker = SubspaceChecker(query, joint_names, allow_object=allow_object, tolerance=tolerance, max_step=resolution,
+                              object_clearance=object_clearance)
     names = checker.joint_names
     start = _as_state(start, checker.dimension, "start")
     goal = _as_state(goal, checker.dimension, "goal")

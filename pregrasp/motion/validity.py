@@ -3,7 +3,8 @@
 A `SubspaceChecker` plans for `joint_names` (e.g. one arm's IK joints) while every other joint
 and the object stay where they are in the `SceneQuery` when the checker is made. A state is
 valid when it is inside the joint limits and the scene is collision-free (contacts of geoms in
-`allow_object` with the object and penetrations up to `tolerance` excepted); a segment is valid
+`allow_object` with the object and penetrations up to `tolerance` excepted) and, with
+`object_clearance` > 0, no other robot geom is nearer the object than that; a segment is valid
 when its end state and its samples every `max_step` metres of robot motion are
 (`pregrasp.motion.resolution`). The start of a segment is assumed checked already.
 """
@@ -48,6 +49,7 @@ class SubspaceChecker:
         allow_object: Collection[int] = (),
         tolerance: float = 1e-4,
         max_step: float = DEFAULT_MAX_STEP,
+        object_clearance: float = 0.0,
     ):
         scene = query.scene
         index = {name: i for i, name in enumerate(scene.joint_names)}
@@ -60,11 +62,14 @@ class SubspaceChecker:
             raise ValueError("joint_names: at least one joint is needed")
         if not (np.isfinite(max_step) and max_step > 0):
             raise ValueError(f"resolution: must be a positive distance in m, not {max_step}")
+        if not (np.isfinite(object_clearance) and object_clearance >= 0):
+            raise ValueError(f"object_clearance: must be a distance >= 0 in m, not {object_clearance}")
         self.query = query
         self.joint_names = tuple(joint_names)
         self.allow_object = frozenset(allow_object)
         self.tolerance = float(tolerance)
         self.max_step = float(max_step)
+        self.object_clearance = float(object_clearance)
         self._columns = np.array([index[n] for n in self.joint_names])
         self._base = query.configuration()
         model = scene.model
@@ -102,7 +107,7 @@ class SubspaceChecker:
     def in_collision(self, q: np.ndarray) -> bool:
         self.checks += 1
         self.query.set_configuration(self.full(q))
-        return self.query.in_collision(self.allow_object, self.tolerance)
+        return self.query.in_collision(self.allow_object, self.tolerance, object_clearance=self.object_clearance)
 
     def is_valid(self, q: np.ndarray) -> bool:
         return self.limit_violation(q) is None and not self.in_collision(q)
@@ -114,15 +119,16 @@ class SubspaceChecker:
             return violation
         self.checks += 1
         self.query.set_configuration(self.full(q))
-        contacts = self.query.collisions(self.allow_object, self.tolerance)
+        contacts = self.query.collisions(self.allow_object, self.tolerance, object_clearance=self.object_clearance)
         if not contacts:
             return None
         deepest: dict[tuple[str, str, str], float] = {}  # one entry per geom pair (meshes give several contacts)
         for c in contacts:
             key = (c.kind, c.geom1, c.geom2)
-            deepest[key] = max(deepest.get(key, 0.0), c.depth)
+            deepest[key] = max(deepest.get(key, -np.inf), c.depth)
         pairs = sorted(deepest.items(), key=lambda item: -item[1])
-        shown = ", ".join(f"{kind} {g1} / {g2} ({depth * 1000:.1f} mm)" for (kind, g1, g2), depth in pairs[:3])
+        shown = ", ".join(f"{kind} {g1} / {g2} ({depth * 1000:.1f} mm)" if depth > 0 else f"{kind} {g1} / {g2} ({-depth * 1000:.1f} mm apart)"
+                          for (kind, g1, g2), depth in pairs[:3])
         more = f" and {len(pairs) - 3} more geom pairs" if len(pairs) > 3 else ""
         return f"in collision: {shown}{more}"
 

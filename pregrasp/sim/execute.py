@@ -45,7 +45,7 @@ import numpy as np
 
 from pregrasp.errors import PlanError
 from pregrasp.motion.trajectory import JointTrajectory
-from pregrasp.sim.physics import DEFAULT_SETTINGS, PhysicsSettings, geom_groups, physics_model
+from pregrasp.sim.physics import PhysicsSettings, geom_groups, physics_model, settings_for
 from pregrasp.world.scene import OBJECT_BODY, Scene, Table, TablePose
 
 PHASE_KINDS = ("approach", "preshape", "close", "squeeze", "slide", "grasp", "lift", "move", "release", "retreat", "rest")
@@ -432,7 +432,7 @@ class _Runner:
     def sample(self, side: str) -> tuple[float, np.ndarray, np.ndarray, int, int, float]:
         """The recorded quantities at the current state: the object's pose (its qpos) and the palm's
         (`mj_kinematics` of the current qpos) at the current instant; the contacts and their
-        forces are those `mj_step` solved at the start of its last step, 1 ms earlier (a full
+        forces are those `mj_step` solved at the start of its last step, one time step earlier (a full
         `mj_forward` here cost a tenth of the stepping; none of it changes the state)."""
         d = self.data
         mujoco.mj_kinematics(self.model, d)
@@ -611,7 +611,7 @@ def execute(
     settle_s: float = 0.3,
     hold_s: float = 2.0,
     disturbance: Disturbance | None = Disturbance(),
-    settings: PhysicsSettings = DEFAULT_SETTINGS,
+    settings: PhysicsSettings | None = None,
     observer: Observer | None = None,
     replan: Replanner | None = None,
     stop: Stop | None = None,
@@ -620,7 +620,8 @@ def execute(
     hold_until_still: bool = False,
 ) -> ExecutionRecord:
     """Execute `phases` open-loop from `initial_q` (all scene joints, `scene.joint_names` order)
-    with the object at `object_pose`; see the module docstring. `disturbance=None` skips the
+    with the object at `object_pose`, in physics with `settings` (by default `settings_for(scene)`:
+    the step and contacts the object's thickness needs); see the module docstring. `disturbance=None` skips the
     push test; `observer` sees every recorded sample (not the pushes); `replan` may replace the
     rest of the plan after any phase (closed loop; its phases are validated the same way from
     the current command); `stop` may end the execution after any phase (`Stop`), `watch` at
@@ -647,6 +648,7 @@ def execute(
         object_qpos[3:] /= np.linalg.norm(object_qpos[3:])
 
     wall = time.perf_counter()
+    settings = settings_for(scene) if settings is None else settings
     model = physics_model(scene, settings)
     dt = model.opt.timestep
     runner = _make_runner(scene, model, np.asarray(initial_q, dtype=float), object_qpos, observer)

@@ -38,6 +38,18 @@ dragged 15 cm by four pads pressing ~2.3 N in all, a CD (1.2 mm, 16 g) likewise,
   less), and a pad at 0.1 m/s moves 0.1 mm per step. At 2 ms the card slipped 13 mm; 0.5 ms
   gave 3.1 mm at twice the cost. implicitfast integrates the servos' gains and the
   joint damping implicitly (the arm's kp 870 / damping 100 servos, the fingers' 10 g links).
+* Objects at least 1 cm thick (`settings_for`) are run with a 2 ms step and contacts of
+  8 ms (`THICK_OBJECT_SETTINGS`), half the steps for the same simulated time. Steady
+  penetration grows with τ² to ~0.8 mm (the card's 0.19 mm × 4): under 8 % of such an
+  object's thinnest side, and a pad moves 0.2 mm a step. Thinner objects (cards, CDs, rulers,
+  keys: 0.76–2 mm) keep 1 ms and 4 ms. Measured on Table 2's six thick objects, poses 0–5
+  (34 closed-loop trials, planner and judge both at the coarse step): 30 plans confirmed
+  instead of 31 (the one lost, a stapler, had used the whole budget of physics slides at
+  1 ms), planning 0.68× and execution with judging 0.53× (medians of per-trial ratios). The
+  same 30 plans executed open-loop under both settings: the same verdict for 26, lift heights
+  within 3 mm; two passed only at 2 ms and two only at 1 ms (a slide landing a few mm apart
+  and the grasp closing beside the object), so the coarse step judges neither more nor less
+  leniently there.
 * Newton solver, 100 iterations, tolerance 1e-8: converged contact forces each step. The
   no-slip pass (`noslip_iterations`) took 1.5 mm off the card's slip at twice the cost; off.
 
@@ -153,6 +165,17 @@ class PhysicsSettings:
 
 
 DEFAULT_SETTINGS = PhysicsSettings()
+THICK_OBJECT_SETTINGS = PhysicsSettings(timestep=0.002, solref=(0.008, 1.0))
+THIN_OBJECT_M = 0.01
+"""Objects whose thinnest side is below this (m) are run with `DEFAULT_SETTINGS`."""
+
+
+def settings_for(scene: Scene) -> PhysicsSettings:
+    """The settings a scene's plans are executed with: `THICK_OBJECT_SETTINGS` for an object at
+    least `THIN_OBJECT_M` thick, `DEFAULT_SETTINGS` otherwise (module docstring)."""
+    if scene.object is None or float(np.min(scene.object.extents)) < THIN_OBJECT_M:
+        return DEFAULT_SETTINGS
+    return THICK_OBJECT_SETTINGS
 
 
 @dataclass(frozen=True)

@@ -481,22 +481,36 @@ class SceneQuery:
     # -- collisions
     def collisions(
         self, allow_object: Collection[int] = (), tolerance: float = 1e-4, first_only: bool = False, ignore: Collection[int] = (),
-        object_tolerance: float | None = None,
+        object_tolerance: float | None = None, object_clearance: float = 0.0,
     ) -> list[Contact]:
         """Penetrations deeper than `tolerance` at the current state, excluding the object resting
         on the table, robot geoms in `allow_object` touching the object (intended contacts) and
         any contact of a geom in `ignore`. Robot–object penetrations may be given their own
-        tolerance (`object_tolerance`: the object is what the hand holds, the table is not)."""
+        tolerance (`object_tolerance`: the object is what the hand holds, the table is not).
+        With `object_clearance` > 0 (m), robot geoms outside `allow_object` nearer the object
+        than that count as well (their `depth` is then minus the gap): MuJoCo reports those
+        pairs while the object's geoms carry that margin, for this call only."""
         object_tolerance = tolerance if object_tolerance is None else object_tolerance
         m, d = self.model, self.data
-        mujoco.mj_collision(m, d)
-        side_of = self.scene.robot_geom_side
         objects = self.scene.object_geoms
+        if object_clearance > 0.0:
+            ids = list(objects)
+            margins = m.geom_margin[ids].copy()
+            m.geom_margin[ids] = np.maximum(margins, object_clearance)
+            try:
+                mujoco.mj_collision(m, d)
+            finally:
+                m.geom_margin[ids] = margins
+        else:
+            mujoco.mj_collision(m, d)
+        side_of = self.scene.robot_geom_side
         found: list[Contact] = []
         loosest = max(tolerance, object_tolerance)
+        skip_from = max(-loosest, object_clearance)  # contacts at this distance or farther never count
+        object_limit = object_clearance if object_clearance > 0.0 else -object_tolerance
         for i in range(d.ncon):
             contact = d.contact[i]
-            if contact.dist >= -loosest:
+            if contact.dist >= skip_from:
                 continue
             g1, g2 = int(contact.geom1), int(contact.geom2)
             if g1 in ignore or g2 in ignore:
@@ -514,7 +528,7 @@ class SceneQuery:
                     continue
                 kind = "robot-robot"
             elif other in objects:
-                if mine in allow_object or contact.dist >= -object_tolerance:
+                if mine in allow_object or contact.dist >= object_limit:
                     continue
                 kind = "robot-object"
             elif contact.dist >= -tolerance:
@@ -540,9 +554,11 @@ class SceneQuery:
         return name or f"{self.model.body(self.model.geom_bodyid[geom]).name}#{geom}"
 
     def in_collision(
-        self, allow_object: Collection[int] = (), tolerance: float = 1e-4, ignore: Collection[int] = (), object_tolerance: float | None = None
+        self, allow_object: Collection[int] = (), tolerance: float = 1e-4, ignore: Collection[int] = (), object_tolerance: float | None = None,
+        object_clearance: float = 0.0,
     ) -> bool:
-        return bool(self.collisions(allow_object, tolerance, first_only=True, ignore=ignore, object_tolerance=object_tolerance))
+        return bool(self.collisions(allow_object, tolerance, first_only=True, ignore=ignore, object_tolerance=object_tolerance,
+                                    object_clearance=object_clearance))
 
     # -- distances
     def fingertip_distances(self, side: str, max_distance: float = 0.5) -> tuple[FingertipDistance, ...]:
