@@ -105,20 +105,26 @@ def test_fingertip_distance_matches_analytic_box_distance(robot, box_scene, rng)
     assert checked >= 10
 
 
-def test_allowed_finger_contacts_are_not_collisions(robot, box_scene):
+def _middle_fingertip_above_box(robot, box_scene, height: float) -> SceneQuery:
+    """A query with the right palm down over a box, its middle fingertip `height` above the box
+    top (negative: pressed into it)."""
     query = SceneQuery(box_scene)
     pose = TablePose(0.60, -0.35, 0.0)
     query.set_object(pose)
     ik = arm_ik(robot, "right")
     top = box_scene.table.top_z + BOX_EXTENTS[2]
-    # Find the palm height at which the middle fingertip just presses 2 mm into the box top.
     result = ik.solve(Pose(np.array([pose.x, pose.y, top + 0.25]), _palm_down_fingers_down()), restarts=8)
     query.set_arm("right", result.q)
     mf = {t.finger: t for t in query.fingertip_distances("right")}["mf"]
-    target = Pose(query.palm_pose("right").pos - np.array([0, 0, mf.distance + 0.002]), _palm_down_fingers_down())
-    pressed = ik.solve(target, seed=result.q)
-    assert pressed.success
-    query.set_arm("right", pressed.q)
+    target = Pose(query.palm_pose("right").pos - np.array([0, 0, mf.distance - height]), _palm_down_fingers_down())
+    moved = ik.solve(target, seed=result.q)
+    assert moved.success
+    query.set_arm("right", moved.q)
+    return query
+
+
+def test_allowed_finger_contacts_are_not_collisions(robot, box_scene):
+    query = _middle_fingertip_above_box(robot, box_scene, -0.002)
     contacts = query.collisions()
     assert any(c.kind == "robot-object" for c in contacts)
     allowed = query.hand_geoms("right")
@@ -129,18 +135,7 @@ def test_a_clearance_counts_robot_geoms_near_the_object_and_leaves_the_model_as_
     """The middle fingertip 6 mm above the box top: free, but within a 1 cm clearance (reported
     as a negative depth, minus the gap) and not within 5 mm; allowed geoms never count, and the
     object's geom margins are back to the model's after the query."""
-    query = SceneQuery(box_scene)
-    pose = TablePose(0.60, -0.35, 0.0)
-    query.set_object(pose)
-    ik = arm_ik(robot, "right")
-    top = box_scene.table.top_z + BOX_EXTENTS[2]
-    result = ik.solve(Pose(np.array([pose.x, pose.y, top + 0.25]), _palm_down_fingers_down()), restarts=8)
-    query.set_arm("right", result.q)
-    tips = {t.finger: t for t in query.fingertip_distances("right")}
-    target = Pose(query.palm_pose("right").pos - np.array([0, 0, tips["mf"].distance - 0.006]), _palm_down_fingers_down())
-    near = ik.solve(target, seed=result.q)
-    assert near.success
-    query.set_arm("right", near.q)
+    query = _middle_fingertip_above_box(robot, box_scene, 0.006)
     gap = min(t.distance for t in query.fingertip_distances("right"))
     assert 0.005 < gap < 0.007
     margins = box_scene.model.geom_margin.copy()
