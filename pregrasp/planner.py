@@ -136,6 +136,33 @@ class PlannerConfig:
     # 3), the others 1/3; no more categories than shares
     fallback_shares: tuple[float, ...] = (2 / 3, 1 / 3, 1 / 3)
 
+    def __post_init__(self) -> None:
+        """Refuse values the planner cannot use, naming the field (a zero speed would divide by
+        zero deep inside a plan; a negative count would silently plan nothing)."""
+        positive = ("time_budget_s", "motion_time_s", "dt", "lift_height", "retreat", "slide_speed", "slide_slow_speed",
+                    "lift_speed", "arm_speed", "press_force_safety", "palm_force_safety", "physics_rise")
+        at_least_zero = ("slide_slow_start", "slide_slow_end", "squeeze", "palm_press", "press", "move_clearance",
+                         "physics_hold_s", "slide_rest_s")
+        counts = ("grasp_candidates", "plan_grasp_candidates", "direct_grasp_types", "motion_checks", "other_targets", "restarts",
+                  "adaptation_preshapes", "physics_checks", "search_physics_checks", "physics_slides", "slide_corrections")
+        for name in positive:
+            value = getattr(self, name)
+            if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
+                raise ValueError(f"PlannerConfig.{name} must be a positive number, not {value!r}")
+        for name in at_least_zero:
+            value = getattr(self, name)
+            if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
+                raise ValueError(f"PlannerConfig.{name} must be a number >= 0, not {value!r}")
+        for name in counts:
+            value = getattr(self, name)
+            if not (isinstance(value, int) and not isinstance(value, bool) and value >= 0):
+                raise ValueError(f"PlannerConfig.{name} must be a count (an integer >= 0), not {value!r}")
+        for name in ("arm_speed", "physics_rise"):
+            if getattr(self, name) > 1:
+                raise ValueError(f"PlannerConfig.{name} is a fraction: at most 1, not {getattr(self, name)!r}")
+        if not all(isinstance(v, int | float) and 0 < v <= 1 for v in self.fallback_shares):
+            raise ValueError(f"PlannerConfig.fallback_shares must be fractions in (0, 1], not {self.fallback_shares!r}")
+
 
 @dataclass(frozen=True)
 class Budgets:

@@ -234,6 +234,24 @@ def test_plan_command_bad_input(capsys):
     with pytest.raises(SystemExit) as exit_info:
         main(["plan", "cd", "--pose", "0.75", "-0.35", "0", "--strategy", "teleport"])
     assert exit_info.value.code == 2
+    with pytest.raises(SystemExit) as exit_info:
+        main(["plan", "cd", "--pose", "0.75", "-0.35", "0", "--budget", "0"])
+    assert exit_info.value.code == 2
+    assert "'0' must be a positive number of seconds" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("field, value, message", [
+    ("slide_speed", 0.0, "slide_speed must be a positive number"),
+    ("lift_speed", float("nan"), "lift_speed must be a positive number"),
+    ("move_clearance", -0.01, "move_clearance must be a number >= 0"),
+    ("physics_checks", -1, "physics_checks must be a count"),
+    ("restarts", 1.5, "restarts must be a count"),
+    ("arm_speed", 1.5, "arm_speed is a fraction"),
+    ("fallback_shares", (0.5, 0.0), "fallback_shares must be fractions"),
+])
+def test_planner_config_refuses_values_it_cannot_use_naming_the_field(field, value, message):
+    with pytest.raises(ValueError, match=message):
+        PlannerConfig(**{field: value})
 
 
 def test_free_space_motions_are_collision_free_at_twice_the_resolution(cd_planner, cd_plan):

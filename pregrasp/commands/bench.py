@@ -14,20 +14,10 @@ from pathlib import Path
 from typing import Any
 
 from pregrasp.commands import CommandResult
-from pregrasp.commands.common import positive_int
+from pregrasp.commands.common import positive_int, positive_seconds
 from pregrasp.errors import OutputPathError, PregraspInputError, UnknownObjectError
 
 DEFAULT_POSES = 36  # §6.1
-
-
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"'{text}' is not a number") from None
-    if not value > 0 or value == float("inf"):
-        raise argparse.ArgumentTypeError(f"'{text}' must be a positive number of seconds")
-    return value
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -52,11 +42,11 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     parser.add_argument("--open-loop", action="store_true",
                         help="execute plans as planned (default: closed loop, re-planning after each slide from the object's actual pose, §6.5)")
     parser.add_argument("--no-reference", action="store_true", help="Tables 4, 5: skip the categories-database reference runs (no ratios of ours)")
-    parser.add_argument("--budget", type=_positive_float, default=PlannerConfig().time_budget_s, metavar="S",
+    parser.add_argument("--budget", type=positive_seconds, default=PlannerConfig().time_budget_s, metavar="S",
                         help=f"planner wall-clock safety net per plan, s (default {PlannerConfig().time_budget_s:g})")
-    parser.add_argument("--time-cap", type=_positive_float, default=TABLE4_TIME_CAP_S, metavar="S",
+    parser.add_argument("--time-cap", type=positive_seconds, default=TABLE4_TIME_CAP_S, metavar="S",
                         help=f"Table 4: the §7.1 per-plan time cap (15 min in the paper), scaled to this planner (default {TABLE4_TIME_CAP_S:g} s)")
-    parser.add_argument("--trial-timeout", type=_positive_float, metavar="S",
+    parser.add_argument("--trial-timeout", type=positive_seconds, metavar="S",
                         help="hard wall-clock limit per trial, enforced by killing its worker (default: 2 x budget + 120 s)")
     return parser
 

@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 from pregrasp.commands import CommandResult
-from pregrasp.commands.common import add_pose_argument, add_robot_argument, scene_from_args
+from pregrasp.commands.common import add_pose_argument, add_robot_argument, positive_seconds, scene_from_args
 from pregrasp.knowledge.loader import load_database
 from pregrasp.knowledge.schema import VARIANTS
 from pregrasp.planner import STRATEGIES, Planner, PlannerConfig
@@ -24,7 +24,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     parser.add_argument("--strategy", choices=STRATEGIES, default="pregrasp", help="pre-grasp sliding (the paper) or the direct-grasp baseline")
     parser.add_argument("--seed", type=int, default=0, help="seed of every random choice (default 0)")
     parser.add_argument("--variant", choices=VARIANTS, default="categories", help="template database variant (§7.1, §7.2)")
-    parser.add_argument("--budget", type=float, default=PlannerConfig().time_budget_s,
+    parser.add_argument("--budget", type=positive_seconds, default=PlannerConfig().time_budget_s, metavar="S",
                         help="wall-clock safety net for the whole plan, s (plans cut by it are not repeatable)")
     parser.add_argument("--out", metavar="PLAN.json", help="write the plan here")
     parser.add_argument("--force", action="store_true", help="overwrite --out if it exists")
