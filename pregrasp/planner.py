@@ -145,18 +145,17 @@ class PlannerConfig:
                          "physics_hold_s", "slide_rest_s")
         counts = ("grasp_candidates", "plan_grasp_candidates", "direct_grasp_types", "motion_checks", "other_targets", "restarts",
                   "adaptation_preshapes", "physics_checks", "search_physics_checks", "physics_slides", "slide_corrections")
-        for name in positive:
-            value = getattr(self, name)
-            if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
-                raise ValueError(f"PlannerConfig.{name} must be a positive number, not {value!r}")
-        for name in at_least_zero:
-            value = getattr(self, name)
-            if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
-                raise ValueError(f"PlannerConfig.{name} must be a number >= 0, not {value!r}")
-        for name in counts:
-            value = getattr(self, name)
-            if not (isinstance(value, int) and not isinstance(value, bool) and value >= 0):
-                raise ValueError(f"PlannerConfig.{name} must be a count (an integer >= 0), not {value!r}")
+
+        def number(v) -> bool:
+            return isinstance(v, int | float) and math.isfinite(v)
+
+        rules = ((positive, lambda v: number(v) and v > 0, "a positive number"),
+                 (at_least_zero, lambda v: number(v) and v >= 0, "a number >= 0"),
+                 (counts, lambda v: isinstance(v, int) and not isinstance(v, bool) and v >= 0, "a count (an integer >= 0)"))
+        for names, ok, what in rules:
+            for name in names:
+                if not ok(getattr(self, name)):
+                    raise ValueError(f"PlannerConfig.{name} must be {what}, not {getattr(self, name)!r}")
         for name in ("arm_speed", "physics_rise"):
             if getattr(self, name) > 1:
                 raise ValueError(f"PlannerConfig.{name} is a fraction: at most 1, not {getattr(self, name)!r}")
@@ -1001,7 +1000,7 @@ class _TrajectoryBuilder:
                                max_checks=cfg.motion_checks, dt=self.dt, vmax=vmax, amax=amax, object_clearance=clearance)
 
         result = motion(cfg.move_clearance)
-        if not result.success and result.reason.startswith(("start configuration is invalid", "goal configuration is invalid")):
+        if not result.success and result.path.invalid_endpoint is not None:
             result = motion(0.0)  # its start or goal lies nearer the object than the clearance: as near as they are
             self.p.stats["moves_without_clearance"] = self.p.stats.get("moves_without_clearance", 0) + 1
         if not result.success:

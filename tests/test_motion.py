@@ -144,6 +144,7 @@ def test_a_path_planned_with_a_clearance_keeps_it_along_the_whole_smoothed_motio
     assert checker.is_valid(near)  # free, only too near
     refused = plan_path(query, names, near, goal, object_clearance=0.02)
     assert not refused.success and refused.reason.startswith("start configuration is invalid") and "mm apart" in refused.reason
+    assert refused.invalid_endpoint == "start"
     with pytest.raises(ValueError, match="object_clearance"):
         SubspaceChecker(query, names, object_clearance=-0.01)
 

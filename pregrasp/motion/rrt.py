@@ -50,7 +50,8 @@ class PathResult:
     """Outcome of `plan_path`. Failure is a value: `success` False, no waypoints, a `reason`.
 
     `waypoints` is (k, n) over `joint_names` from start to goal (k ≥ 2 on success); `method` is
-    "straight", "rrtconnect" or "none"; `collision_checks` counts collision queries.
+    "straight", "rrtconnect" or "none"; `collision_checks` counts collision queries;
+    `invalid_endpoint` is "start" or "goal" when that state itself is invalid (no search ran).
     """
 
     success: bool
@@ -60,6 +61,7 @@ class PathResult:
     collision_checks: int
     method: str
     joint_names: tuple[str, ...] = field(default=())
+    invalid_endpoint: str | None = None
 
     def __post_init__(self) -> None:
         waypoints = np.array(self.waypoints, dtype=float, copy=True)
@@ -106,15 +108,15 @@ def plan_path(
     if max_checks is not None and not (isinstance(max_checks, int | np.integer) and max_checks > 0):
         raise ValueError(f"max_checks: must be a positive integer, not {max_checks!r}")
 
-    def result(success: bool, waypoints: np.ndarray, reason: str, method: str) -> PathResult:
+    def result(success: bool, waypoints: np.ndarray, reason: str, method: str, invalid_endpoint: str | None = None) -> PathResult:
         waypoints = waypoints if len(waypoints) else np.empty((0, checker.dimension))
-        return PathResult(success, waypoints, reason, time.perf_counter() - t0, checker.checks, method, names)
+        return PathResult(success, waypoints, reason, time.perf_counter() - t0, checker.checks, method, names, invalid_endpoint)
 
     try:
         for label, state in (("start", start), ("goal", goal)):
             problem = checker.why_invalid(state)
             if problem is not None:
-                return result(False, np.empty((0, checker.dimension)), f"{label} configuration is invalid: {problem}", "none")
+                return result(False, np.empty((0, checker.dimension)), f"{label} configuration is invalid: {problem}", "none", label)
         if checker.segment_valid(start, goal):
             return result(True, np.stack([start, goal]), "the straight segment is collision-free", "straight")
         deadline = t0 + float(time_limit)

@@ -494,7 +494,7 @@ class SceneQuery:
         m, d = self.model, self.data
         objects = self.scene.object_geoms
         if object_clearance > 0.0:
-            ids = list(objects)
+            ids = self._object_geom_array
             margins = m.geom_margin[ids].copy()
             m.geom_margin[ids] = np.maximum(margins, object_clearance)
             try:
