@@ -1218,7 +1218,7 @@ class _TrajectoryBuilder:
         self._lift(hands, names, object_pose, self.p.config.lift_height)
 
     def _retreat(self, sides: Sequence[str], names: Sequence[str], object_pose: TablePose) -> None:
-        """Each palm away from the object by the first of `retreat_offsets` the arm reaches
+        """Each palm straight up by `retreat`, or by half of it where the arm cannot go that high
         collision-free (a hand close to the body: raising it folds the elbow onto the shoulder)."""
         goal = {}
         self._sync_query(object_pose)
@@ -1229,8 +1229,8 @@ class _TrajectoryBuilder:
                 return not self.query.in_collision()
 
             seed = self._vector(self.robot.ik_joints(side))
-            for offset in retreat_offsets(palm.pos, self.query.shoulder_position(side), self.p.config.retreat):
-                result = arm_ik(self.robot, side).solve(Pose(palm.pos + offset, palm.rot), seed=seed, accept=free)
+            for height in (self.p.config.retreat, self.p.config.retreat / 2):
+                result = arm_ik(self.robot, side).solve(Pose(palm.pos + np.array([0.0, 0.0, height]), palm.rot), seed=seed, accept=free)
                 if result.success:
                     break
             if not result.success:
@@ -1356,19 +1356,6 @@ def _squeezed(robot, values: Mapping[str, float], amount: float, opened: Mapping
         direction = delta / np.max(np.abs(delta))
         out.update({j: values[j] + amount * d for j, d in zip(joints, direction)})
     return out
-
-
-def retreat_offsets(palm: np.ndarray, shoulder: np.ndarray, retreat: float) -> list[np.ndarray]:
-    """Where a palm may retreat to after a slide, in order (m, world): straight up by `retreat`,
-    by half of it, then up by a half or a quarter of it and out by a half of it, horizontally
-    away from the shoulder. A hand that slid an object to the table edge right in front of the
-    robot has its wrist folded near the arm's base: going up, the wrist meets the base links
-    (a ruler's pads at 0.23 m from the body: the arm's link 6 within 1–14 mm of links 0 and 1 at
-    every height straight up); going out unfolds the arm."""
-    out = np.array([palm[0] - shoulder[0], palm[1] - shoulder[1], 0.0])
-    out /= max(float(np.linalg.norm(out)), 1e-9)
-    up = np.array([0.0, 0.0, 1.0])
-    return [retreat * up, retreat / 2 * up, retreat / 2 * (up + out), retreat * (up / 4 + out / 2)]
 
 
 def _servo_speed_limits(scene: Scene, robot, margin: float = 0.5) -> dict[str, float]:

@@ -11,7 +11,7 @@ import pytest
 from pregrasp.cli import main
 from pregrasp.knowledge.loader import load_database
 from pregrasp.plan import Plan, PlanFileError
-from pregrasp.planner import Planner, PlannerConfig, retreat_offsets
+from pregrasp.planner import Planner, PlannerConfig
 from pregrasp.world.objects import load_library_object
 from pregrasp.world.scene import TablePose, scene_for
 
@@ -387,15 +387,3 @@ def test_a_slide_that_falls_short_at_cruise_speed_is_played_again_slowly(monkeyp
     else:
         assert played == [(False, False), (True, True)] * cruise
         assert duration >= 0.99 * length / planner.config.slide_slow_speed
-
-
-def test_retreat_offsets_go_up_then_out_away_from_the_shoulder():
-    # palm 0.3 m ahead and 0.15 m right of the shoulder: "out" is (2, -1, 0)/sqrt(5)
-    offsets = retreat_offsets(np.array([0.3, -0.4, 0.8]), np.array([0.0, -0.25, 1.08]), 0.06)
-    out = np.array([2.0, -1.0, 0.0]) / np.sqrt(5.0)
-    up = np.array([0.0, 0.0, 1.0])
-    expected = [0.06 * up, 0.03 * up, 0.03 * up + 0.03 * out, 0.015 * up + 0.03 * out]
-    assert len(offsets) == len(expected)
-    for got, want in zip(offsets, expected):
-        np.testing.assert_allclose(got, want, atol=1e-12)
-    assert offsets[2][0] == pytest.approx(0.026833, abs=1e-6) and offsets[2][1] == pytest.approx(-0.013416, abs=1e-6)
