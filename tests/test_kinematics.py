@@ -6,6 +6,7 @@ import mujoco
 import numpy as np
 import pytest
 
+from pregrasp.world import kinematics
 from pregrasp.world.kinematics import Pose, SceneQuery, arm_ik, rotation_angle
 from pregrasp.world.objects import load_library_object
 from pregrasp.world.scene import TABLE_GEOM, TablePose, scene_for
@@ -29,6 +30,23 @@ def test_ik_fk_round_trip_20_random_reachable_poses(robot, box_scene, rng):
         assert np.all(result.q >= lo - 1e-9) and np.all(result.q <= hi + 1e-9)
         solved += 1
     assert solved == 20
+
+
+def test_a_repeated_ik_solve_is_remembered_exactly_and_cannot_be_changed_by_its_caller(robot, rng):
+    ik = arm_ik(robot, "right")
+    lo, hi = ik.limits[:, 0], ik.limits[:, 1]
+    target = ik.fk(lo + (hi - lo) * rng.uniform(0.2, 0.8, size=len(lo)))
+    seed = ik.home + 0.05
+    fresh = ik._solve_uncached(target, seed, 60, 5e-4, 5e-3)
+    first = ik._solve_from(target, seed, 60, 5e-4, 5e-3)
+    first.q[:] = 99.0  # a caller changing its result
+    again = ik._solve_from(target, seed, 60, 5e-4, 5e-3)
+    assert again.success == fresh.success and again.iterations == fresh.iterations
+    assert again.position_error == fresh.position_error and again.rotation_error == fresh.rotation_error
+    np.testing.assert_array_equal(again.q, fresh.q)
+    other = ik._solve_from(target, seed + 1e-3, 60, 5e-4, 5e-3)  # another seed is another solve
+    assert not np.array_equal(other.q, 99.0)
+    assert len(ik._solved) <= kinematics.SOLVE_CACHE_SIZE
 
 
 def test_ik_failure_is_a_value(robot):

@@ -12,8 +12,9 @@ thumb is on +x for a right hand, on -x for the (mirrored) left hand.
 from __future__ import annotations
 
 import functools
+from collections import OrderedDict
 from collections.abc import Callable, Collection, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import mink
 import mujoco
@@ -83,6 +84,10 @@ class IKResult:
     iterations: int
 
 
+SOLVE_CACHE_SIZE = 8192
+"""Local IK solves an `ArmIK` remembers (`ArmIK._solve_from`; ~0.3 kB each)."""
+
+
 class ArmIK:
     """Palm-pose IK for one arm with mink: a frame task on the palm, a weak posture task toward
     the seed (redundancy resolution), joint limits as QP inequalities, solved with daqp.
@@ -105,6 +110,7 @@ class ArmIK:
         self.limits = np.array([m.joint(n).range for n in self.joint_names])
         self.palm_body = robot.palm_body(side)
         self.configuration = mink.Configuration(m)
+        self._solved: OrderedDict[bytes, IKResult] = OrderedDict()  # `_solve_from` results, least recently used first
         self.frame_task = mink.FrameTask(self.palm_body, "body", position_cost=1.0, orientation_cost=0.3, lm_damping=1e-3)
         self.posture_task = mink.PostureTask(m, cost=1e-3)
         self.mink_limits = [mink.ConfigurationLimit(m)]
@@ -159,6 +165,24 @@ class ArmIK:
         return best
 
     def _solve_from(self, target: Pose, seed: np.ndarray, max_iterations: int, pos_tol: float, rot_tol: float) -> IKResult:
+        """One local solve from `seed`: a pure function of its arguments (the solver's state is
+        reset from the seed), so a repeated call returns the remembered result (`SOLVE_CACHE_SIZE`
+        calls, least recently used forgotten first). Planning asks the same solve again and again
+        (a grasp candidate tried again after each slide, the same approach from the same seed):
+        on four Table 2 trials 2–38 % of the calls were repeats, 0–10 % of the planning time."""
+        key = b"".join((np.ascontiguousarray(target.pos, dtype=float).tobytes(), np.ascontiguousarray(target.rot, dtype=float).tobytes(),
+                        np.ascontiguousarray(seed, dtype=float).tobytes(), np.array([max_iterations, pos_tol, rot_tol], dtype=float).tobytes()))
+        known = self._solved.get(key)
+        if known is not None:
+            self._solved.move_to_end(key)
+            return replace(known, q=known.q.copy())
+        result = self._solve_uncached(target, seed, max_iterations, pos_tol, rot_tol)
+        self._solved[key] = replace(result, q=result.q.copy())
+        if len(self._solved) > SOLVE_CACHE_SIZE:
+            self._solved.popitem(last=False)
+        return result
+
+    def _solve_uncached(self, target: Pose, seed: np.ndarray, max_iterations: int, pos_tol: float, rot_tol: float) -> IKResult:
         q = np.clip(seed, self.limits[:, 0], self.limits[:, 1])
         configuration = self.configuration
         configuration.update(self._to_qpos(q))
