@@ -2,7 +2,9 @@
 
 Everything is built once: `ArmIK` compiles a small palm-chain model per arm (arm + wrist joints,
 no fingers) and keeps one mink configuration; `SceneQuery` keeps one `MjData` of the scene.
-No call recompiles a model or reloads a mesh.
+No call recompiles a model or reloads a mesh. `ArmIK` remembers its last `SOLVE_CACHE_SIZE`
+local solves (each a pure function of target, seed and tolerances): a repeated solve costs a
+lookup and returns the same result to the bit.
 
 Palm frame (the frame IK places): the hand model's palm body. For the Shadow Hand its z axis
 points from the wrist toward the fingers, the palm faces -y (fingers flex toward -y) and the
