@@ -620,15 +620,15 @@ class GraspSearch:
                         reached = _exit_shifts(parts, palms[:, None, :] + (closed_thumb @ palm_rot.T)[None], closed_radii, direction)
                         shifts = np.maximum(cleared, np.minimum(0.0, reached))
                         keep = self._straddle_mask(parts, targets, palm_rot @ span, pads) if squeeze is not None else np.ones(len(keys), dtype=bool)
-                    for (inward, o1, o2), palm, shift, ok in zip(keys, palms, shifts, keep):
+                    palms = palms - np.where(np.isfinite(shifts), shifts, 0.0)[:, None] * direction
+                    # a hand at a side face of a low object reaches below its top: raised until it
+                    # clears the table, while the grasp centre stays at the side (all at once)
+                    rises = self._table_rise(palms, hand_points @ palm_rot.T, hand_radii) if side_face else None
+                    for k, ((inward, o1, o2), palm, ok) in enumerate(zip(keys, palms, keep)):
                         if not ok:
                             continue
-                        if math.isfinite(shift):
-                            palm = palm - shift * direction
-                        if side_face:
-                            # a hand at a side face of a low object reaches below its top: raised
-                            # until it clears the table, while the grasp centre stays at the side
-                            rise = self._table_rise(palm[None], hand_points @ palm_rot.T, hand_radii)[0]
+                        if rises is not None:
+                            rise = rises[k]
                             if palm[2] + float((palm_rot @ grasp_centre)[2]) + rise > top:
                                 continue
                             palm = palm + np.array([0.0, 0.0, rise])
