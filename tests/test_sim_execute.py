@@ -346,3 +346,87 @@ def test_an_execution_resumed_from_the_state_cache_is_the_same_bit_for_bit():
     assert first.phases[0].object_pose is again.phases[0].object_pose  # resumed, not simulated
     execute(scene, plan.phases, plan.initial_q, plan.object_pose, settle_s=0.2, hold_s=0.3, disturbance=None, cache=cache)
     assert cache.hits == 1  # another settle: nothing to resume
+
+
+# --------------------------------------------------------------------------------------------
+# Arms that stand still are left out of the physics
+
+
+def test_scene_with_sides_keeps_one_arm_with_the_same_names():
+    from pregrasp.world.scene import scene_with_sides
+
+    scene = sim_fixtures.stapler_scene()
+    right = scene_with_sides(scene, ("right",))
+    assert right.robot.sides == ("right",) and right.object is scene.object and right.table == scene.table
+    assert right.joint_names == tuple(n for n in scene.joint_names if n.startswith("right/"))
+    assert right.model.nv == scene.model.nv - len(scene.robot.arm_joints("left")) - len(scene.robot.hand_joints("left"))
+    for name in right.joint_names:  # the same joints, ranges and servos
+        assert np.array_equal(right.model.joint(name).range, scene.model.joint(name).range)
+    assert scene_with_sides(scene, ("right",)) is right  # cached
+    assert scene_with_sides(scene, scene.robot.sides) is scene
+    for bad in ((), ("middle",)):
+        with pytest.raises(ValueError, match="sides must be"):
+            scene_with_sides(scene, bad)
+
+
+def test_idle_sides_are_those_no_phase_moves():
+    from pregrasp.sim.execute import idle_sides
+
+    scene = sim_fixtures.stapler_scene()
+    plan = sim_fixtures.grasp_plan()
+    q0 = np.asarray(plan.initial_q, dtype=float)
+    compiled = validate_plan(scene, plan.phases, q0)
+    assert idle_sides(scene, compiled, q0) == ("left",)
+    left = scene.robot.arm_joints("left")[0]
+    index = scene.joint_names.index(left)
+    wave = _phase([left], [[q0[index]], [q0[index] + 0.1]], kind="move", name="left arm moves")
+    assert idle_sides(scene, validate_plan(scene, [*plan.phases, wave], q0), q0) == ()
+
+
+def test_dropping_the_idle_arm_changes_the_outcome_only_by_round_off():
+    """The stapler's reference pinch grasp (right hand), with and without the left arm in the
+    physics model: the same verdict, poses within 0.5 mm, and the dropped model is smaller."""
+    scene = sim_fixtures.stapler_scene()
+    plan = sim_fixtures.grasp_plan()
+    dropped = sim_fixtures.grasp_record()  # drop_idle_arms is the default
+    full = execute(scene, plan.phases, plan.initial_q, plan.object_pose, drop_idle_arms=False)
+    assert judge(dropped).to_dict()["success"] and judge(full).to_dict()["success"]
+    assert [r.name for r in dropped.phases] == [r.name for r in full.phases]
+    for a, b in zip((dropped.settle, *dropped.phases, dropped.hold), (full.settle, *full.phases, full.hold)):
+        assert np.max(np.abs(a.object_pose[-1, :3] - b.object_pose[-1, :3])) < 5e-4
+        assert np.max(np.abs(a.palm_pose[-1, :3] - b.palm_pose[-1, :3])) < 5e-4
+    for a, b in zip(dropped.disturbances, full.disturbances):
+        assert a.direction == b.direction and abs(a.max_displacement_m - b.max_displacement_m) < 2e-3
+
+
+def test_a_replan_that_moves_the_idle_arm_goes_on_with_every_arm():
+    """Execution starts without the left arm; after the first phase a re-planner adds a motion
+    of it: from there the full model runs on (the left joint follows its command), observers
+    always see the scene's layout, and the outcome equals that of the full model throughout."""
+    scene = sim_fixtures.stapler_scene()
+    plan = sim_fixtures.grasp_plan()
+    q0 = np.asarray(plan.initial_q, dtype=float)
+    left = scene.robot.arm_joints("left")[0]
+    index = scene.joint_names.index(left)
+    adr = scene.model.jnt_qposadr[scene.model.joint(left).id]
+    wave = _phase([left], [[q0[index]], [q0[index] + 0.1]], kind="move", name="left arm moves")
+    seen: list[tuple[str, float]] = []
+
+    def observer(name, data):
+        seen.append((name, float(data.qpos[adr])))
+
+    def replan(record, data, command):
+        assert len(data.qpos) == scene.model.nq  # the scene's layout, with or without the left arm
+        return [*plan.phases[1:], wave] if record.name == plan.phases[0].name else None
+
+    runs = {drop: execute(scene, plan.phases, q0, plan.object_pose, disturbance=None, replan=replan,
+                          observer=observer if drop else None, drop_idle_arms=drop) for drop in (True, False)}
+    a, b = runs[True], runs[False]
+    assert [r.name for r in a.phases] == [r.name for r in b.phases] == [*(p.name for p in plan.phases), "left arm moves"]
+    assert np.max(np.abs(a.hold.object_final[:3] - b.hold.object_final[:3])) < 1e-3
+    assert judge(a).lifted == judge(b).lifted
+    first = [name for name, _ in seen].index("left arm moves")
+    before = [q for _, q in seen[:first]]
+    assert all(q == q0[index] for name, q in seen if name == plan.phases[0].name)  # left out: at its command
+    assert max(abs(q - q0[index]) for q in before) < 1e-4  # in physics from the re-plan on: its servo holds it
+    assert seen[-1][1] == pytest.approx(q0[index] + 0.1, abs=0.02)  # then it moved, in physics

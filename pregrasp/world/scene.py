@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import functools
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING
 
 import mujoco
@@ -291,3 +291,17 @@ def _scene_cached(robot: Robot, obj: ObjectModel | None, table: Table) -> Scene:
 def scene_for(obj: ObjectModel | None, robot: Robot | None = None, table: Table | None = None) -> Scene:
     """The compiled scene for an object (cached: the same arguments give the same `Scene`)."""
     return _scene_cached(robot if robot is not None else load_robot(), obj, table if table is not None else Table())
+
+
+def scene_with_sides(scene: Scene, sides: tuple[str, ...]) -> Scene:
+    """`scene` with only the arms (and hands) of `sides` mounted: the same table, object, torso
+    and, for those sides, the same bodies, joints, actuators and names (cached like `scene_for`).
+    Physics of a plan that never moves one arm runs on it (`pregrasp.sim.execute`)."""
+    if tuple(sides) == scene.robot.sides:
+        return scene
+    description = scene.robot.description
+    unknown = [s for s in sides if s not in description.sides]
+    if unknown or not sides:
+        raise ValueError(f"sides must be a non-empty subset of {', '.join(description.sides)}, not {sides}")
+    robot = Robot(replace(description, mounts=tuple(m for m in description.mounts if m.side in sides)))
+    return _scene_cached(robot, scene.object, scene.table)
