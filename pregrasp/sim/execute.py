@@ -515,9 +515,9 @@ class _Runner:
 
 def _make_runner(scene: Scene, physics: Scene, model: mujoco.MjModel, initial_q: np.ndarray, object_qpos: np.ndarray,
                  observer: Observer | None) -> _Runner:
-    """A runner stepping `model` (the physics model of `physics`: `scene` itself, or `scene`
-    without the arms the plan never moves, `_physics_scene`). Commands stay vectors over
-    `scene.joint_names`; joints that `physics` lacks are never commanded."""
+    """A runner stepping `model`, the physics model of `physics`: `scene` itself, or `scene`
+    without the arms the plan never moves (`idle_sides`, `scene_with_sides`). Commands stay
+    vectors over `scene.joint_names`; the joints `physics` lacks are never commanded."""
     m = model
     index = {name: i for i, name in enumerate(scene.joint_names)}
     columns = []

@@ -66,10 +66,14 @@ Each arm's links do not collide with each other nor with its own hand (`arm_self
 the narrow phase of the stapler's grasp plan took 13 µs instead of 20 (its hand-in-the-air plan
 10 instead of 18), its CPU time 0.80–0.82× (3 paired runs each), and both records are the same to
 the bit (those pairs never touch: the planner checks its paths free of them in the scene model).
-Letting the idle arm and hand of a one-handed plan sleep (MuJoCo's sleeping trees) saved 14–19 %,
-but it changes the acting side's round-off (1e-8 m at first contact, 0.3–3 mm by the lift):
-in the planner's own physics that moved a landing enough to flip one closed-loop verdict out of
-eight (a cookie tin lifted 11.6 cm before, 7.0 cm after), so nothing sleeps.
+Letting the idle arm and hand of a one-handed plan sleep (MuJoCo's sleeping trees) saved 14–19 %
+in session 5 (0.89–0.95× in session 13); instead, since session 13, an arm and hand that a plan
+never moves are left out of the physics model altogether (`pregrasp.sim.execute.idle_sides`,
+`pregrasp.world.scene.scene_with_sides`: 37 instead of 68 degrees of freedom, 84 geoms instead
+of 143): 0.66–0.80× the CPU time of executing and judging a one-handed plan (8 plans, paired).
+Like sleeping, it changes the acting side's round-off (the stapler's reference grasp: poses within
+0.5 mm), so verdicts near a threshold can flip either way; on the full Table 2 it gave 124 plans,
+123 confirmed against 123 and 122 (docs/physics.md, "Idle arms left out").
 
 What the settings cannot fix (measured, reported to the owners of `pregrasp.world`):
 
@@ -288,7 +292,7 @@ def coupling_tendons(model: mujoco.MjModel) -> tuple[int, ...]:
 
 _cache: dict[tuple[int, PhysicsSettings], tuple[Scene, mujoco.MjModel]] = {}
 _cache_lock = threading.Lock()
-_CACHE_SIZE = 16
+_CACHE_SIZE = 32  # a bench's objects, each also without one arm
 
 
 def physics_model(scene: Scene, settings: PhysicsSettings = DEFAULT_SETTINGS) -> mujoco.MjModel:

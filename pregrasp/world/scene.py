@@ -282,7 +282,7 @@ class Scene:
                 raise PoseError(f"--pose {pose.x:g} {pose.y:g} {pose.yaw:g}: the object would be inside the robot; move it away from the body")
 
 
-@functools.lru_cache(maxsize=16)
+@functools.lru_cache(maxsize=32)  # a bench's objects, each also without one arm (`scene_with_sides`)
 def _scene_cached(robot: Robot, obj: ObjectModel | None, table: Table) -> Scene:
     model = build_scene_spec(robot, obj, table).compile()
     return Scene(robot=robot, table=table, object=obj, model=model)
