@@ -385,7 +385,6 @@ class _Runner:
     record_every: int
     object_body: int
     object_qpos: slice
-    scene_qpos_index: np.ndarray  # the scene model's qpos address of each scene joint
     palm_body: dict[str, int]
     hand_mask: dict[str, np.ndarray]  # per side: bool over geoms
     pad_mask: dict[str, np.ndarray]
@@ -393,9 +392,9 @@ class _Runner:
     table_geoms: frozenset[int]
     observer: Observer | None = None
     watched: bool = False  # a `Watch` ended the last phase run early
-    view_model: mujoco.MjModel | None = None  # the scene's model, when `model` lacks an idle arm
+    view_scene: Scene | None = None  # the scene executed, when `model` lacks an idle arm of it
     _view: mujoco.MjData | None = None
-    _to_view: tuple[np.ndarray, ...] = ()  # `_joint_map(model, view_model)`
+    _to_view: tuple[np.ndarray, ...] = ()  # `_joint_map(model, view_scene.model)`, made at the first view
     _force: np.ndarray = field(default_factory=lambda: np.zeros(6))
 
     def view(self) -> mujoco.MjData:
@@ -403,17 +402,15 @@ class _Runner:
         see): `data` itself, or, when an idle arm was left out of the physics, a copy in the
         scene's layout with that arm at its command (positions and velocities copied, then
         `mj_kinematics`)."""
-        if self.view_model is None:
+        if self.view_scene is None:
             return self.data
         if self._view is None:
-            self._view = mujoco.MjData(self.view_model)
-            self._view.qpos[self.scene_qpos_index] = self.command
-        v, d = self._view, self.data
-        q_dst, q_src, v_dst, v_src = self._to_view
-        v.time = d.time
-        v.qpos[q_dst], v.qvel[v_dst] = d.qpos[q_src], d.qvel[v_src]
-        mujoco.mj_kinematics(self.view_model, v)
-        return v
+            self._view = mujoco.MjData(self.view_scene.model)
+            self._view.qpos[self.view_scene.qpos_index] = self.command
+            self._to_view = _joint_map(self.model, self.view_scene.model)
+        _copy_state(self.data, self._view, self._to_view)
+        mujoco.mj_kinematics(self.view_scene.model, self._view)
+        return self._view
 
     def absorb(self, view: mujoco.MjData) -> None:
         """Take back into `data` what a re-planner changed in `view()` (a test nudges the object)."""
@@ -542,13 +539,13 @@ def _make_runner(scene: Scene, physics: Scene, model: mujoco.MjModel, initial_q:
     runner = _Runner(
         scene=physics, model=m, data=data, actuator_columns=np.array(columns, dtype=int),
         command=np.array(initial_q, dtype=float), record_every=max(1, round(RECORD_DT / m.opt.timestep)),
-        object_body=m.body(OBJECT_BODY).id, object_qpos=physics.object_qpos, scene_qpos_index=scene.qpos_index,
+        object_body=m.body(OBJECT_BODY).id, object_qpos=physics.object_qpos,
         palm_body={s: m.body(physics.robot.palm_body(s)).id for s in physics.robot.sides},
         hand_mask=hand_mask, pad_mask=pad_mask, object_mask=object_mask, table_geoms=frozenset(groups.table),
         observer=observer,
     )
     if physics is not scene:
-        runner.view_model, runner._to_view = scene.model, _joint_map(m, scene.model)
+        runner.view_scene = scene
     runner.apply_command()
     return runner
 
@@ -653,18 +650,22 @@ def _joint_map(src: mujoco.MjModel, dst: mujoco.MjModel) -> tuple[np.ndarray, np
     return tuple(np.array(a, dtype=int) for a in (q_dst, q_src, v_dst, v_src))
 
 
+def _copy_state(src: mujoco.MjData, dst: mujoco.MjData, joint_map: tuple[np.ndarray, ...]) -> None:
+    """Time, and the positions, velocities and solver warm start of the joints in `joint_map`
+    (`_joint_map(src's model, dst's model)`), from `src` into `dst`."""
+    q_dst, q_src, v_dst, v_src = joint_map
+    dst.time = src.time
+    dst.qpos[q_dst], dst.qvel[v_dst], dst.qacc_warmstart[v_dst] = src.qpos[q_src], src.qvel[v_src], src.qacc_warmstart[v_src]
+
+
 def _with_all_arms(runner: _Runner, scene: Scene, settings: PhysicsSettings) -> _Runner:
     """A runner on the scene's full physics model that goes on from `runner`'s state: every
     joint of the smaller model keeps its position, velocity and solver warm start, the arm
     that was left out stands at its command, at rest (as its servos held it)."""
     model = physics_model(scene, settings)
     full = _make_runner(scene, scene, model, runner.command.copy(), runner.data.qpos[runner.object_qpos].copy(), runner.observer)
-    q_dst, q_src, v_dst, v_src = _joint_map(runner.model, model)
-    d, src = full.data, runner.data
-    d.time = src.time
-    d.qpos[q_dst], d.qvel[v_dst], d.qacc_warmstart[v_dst] = src.qpos[q_src], src.qvel[v_src], src.qacc_warmstart[v_src]
-    full.apply_command()
-    mujoco.mj_forward(model, d)
+    _copy_state(runner.data, full.data, _joint_map(runner.model, model))
+    mujoco.mj_forward(model, full.data)
     return full
 
 
@@ -677,10 +678,10 @@ def idle_sides(scene: Scene, compiled: Sequence[_Compiled], initial_q: np.ndarra
     for side in scene.robot.sides:
         if side in acting:
             continue
-        prefix = f"{side}/"
+        joints = driven & {*scene.robot.arm_joints(side), *scene.robot.hand_joints(side)}
         still = True
         for c in compiled:
-            cols = [k for k, name in enumerate(c.phase.trajectory.joint_names) if name.startswith(prefix) and name in driven]
+            cols = [k for k, name in enumerate(c.phase.trajectory.joint_names) if name in joints]
             if cols and np.any(np.asarray(c.phase.trajectory.positions)[:, cols] != initial_q[c.columns[cols]]):
                 still = False
                 break
@@ -807,7 +808,7 @@ def execute(
             runner.absorb(view)
             if rest is not None:
                 queue = queue[:k] + list(validate_plan(scene, rest, runner.command)) if rest else queue[:k]
-                if runner.view_model is not None and set(idle_sides(scene, queue[k:], runner.command)) < set(idle):
+                if runner.view_scene is not None and set(idle_sides(scene, queue[k:], runner.command)) < set(idle):
                     runner = _with_all_arms(runner, scene, settings)  # the new phases move an arm left out
                     model = runner.model
     last_side = queue[-1].side
