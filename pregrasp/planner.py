@@ -35,6 +35,7 @@ leaves the object, not where the kinematic slide put it.
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import math
 import time
@@ -59,7 +60,7 @@ from pregrasp.motion.plan import plan_motion
 from pregrasp.motion.timing import acceleration_limits, time_parametrize, velocity_limits
 from pregrasp.motion.trajectory import JointTrajectory
 from pregrasp.plan import Plan, PlanPhase
-from pregrasp.sim.execute import ExecutionRecord, Phase, PhaseRecord, StateCache, execute
+from pregrasp.sim.execute import ExecutionRecord, Phase, PhaseRecord, StateCache, commanded_state, execute, tendon_plays
 from pregrasp.sim.judge import LIFT_MIN_M, Rectangle, judge
 from pregrasp.world.kinematics import FingerChain, Pose, SceneQuery, arm_ik, arm_servo_limits, finger_chains
 from pregrasp.world.scene import Scene, TablePose, table_pose_of, yaw_rotation
@@ -234,8 +235,10 @@ class Planner:
         self.caps = Budgets(cfg.plan_grasp_candidates, cfg.physics_checks, cfg.physics_slides)  # raised by `_grant`
         self._check_limit: int | None = None  # one grasp search's limit of physics_checks_used (`_grasp`), else caps'
         self._physics_verdicts: dict[tuple, str | None] = {}
-        self._physics_landings: dict[tuple, ExecutionRecord | str] = {}
+        self._physics_landings: dict[tuple, tuple[ExecutionRecord, np.ndarray] | str] = {}
         self._physics_states.clear()
+        self._slid: np.ndarray | None = None  # the robot after the slides last played in physics (`_physics_slides`)
+        self._check_from: np.ndarray | None = None  # where the hands come from to a grasp being checked (`_physics_check`)
         self.grasps.rejections.clear()
 
     # ------------------------------------------------------------------------------------------
@@ -578,7 +581,8 @@ class Planner:
         if not physics:
             self.grasps.validate = None
         try:
-            return self._grasp(types, pose, started)
+            with self._checks_from(self._slid):
+                return self._grasp(types, pose, started)
         finally:
             self.grasps.seeds = {}
             self.grasps.validate = validate
@@ -606,9 +610,10 @@ class Planner:
                 self._physics_landings[key] = self._play_slides(start_pose, slides, seed, replay)
             except PlanningFailure as failure:
                 self._physics_landings[key] = str(failure)
-        record = self._physics_landings[key]
-        if isinstance(record, str):
-            raise PlanningFailure(record)
+        played = self._physics_landings[key]
+        if isinstance(played, str):
+            raise PlanningFailure(played)
+        record, self._slid = played
         ended_in = judge(record, Rectangle(region.x_min, region.x_max, region.y_min, region.y_max) if region else None).slide_ok
         # where the object comes to rest after the retreat: a bat released from a drag rolls on
         # (1.2 cm during the arm's next motion), and the grasp must be planned where it stops
@@ -617,10 +622,12 @@ class Planner:
             raise PlanningFailure("in physics the slide tipped the object over")
         return bool(ended_in), landed
 
-    def _play_slides(self, start_pose: TablePose, slides: Sequence[Performed], seed: int, replay: bool = False) -> ExecutionRecord:
-        """The slide phases executed in physics (`_physics_slides`). A `replay` (the last slide
-        played again slowly, `_played`) is part of that slide's attempt: it does not count
-        against the budget of slides in physics, so at most that many replays come on top."""
+    def _play_slides(self, start_pose: TablePose, slides: Sequence[Performed], seed: int,
+                     replay: bool = False) -> tuple[ExecutionRecord, np.ndarray]:
+        """The slide phases executed in physics (`_physics_slides`), and the robot's joint values
+        after them (`commanded_state`). A `replay` (the last slide played again slowly, `_played`)
+        is part of that slide's attempt: it does not count against the budget of slides in
+        physics, so at most that many replays come on top."""
         if not replay and self.physics_slides_used >= self.caps.physics_slides:
             raise PlanningFailure(SLIDES_USED_UP)
         builder = _TrajectoryBuilder(self, seed)
@@ -632,15 +639,14 @@ class Planner:
             self.stats["physics_slides"] = self.physics_slides_used
         # the first slide's free approach (shape the preshape, move there, let the servos arrive)
         # is planned clear of the object, which rests untouched meanwhile: physics starts where it
-        # ends, as the physics check starts at the grasp approach (a stapler's 8 of 19 s simulated)
-        free = builder.phases[: builder.first_contact_phase]
-        initial = dict(zip(self._names, map(float, self.start)))
-        for p in free:
-            initial.update(zip(p.trajectory.joint_names, map(float, p.trajectory.end)))
+        # ends, as the physics check starts at the grasp approach (a stapler's 8 of 19 s simulated),
+        # with the fingers' tendon-coupled joints where those commands leave them (`commanded_state`)
+        initial = commanded_state(self.scene, self.start, [p.trajectory for p in builder.phases[: builder.first_contact_phase]])
         phases = [Phase(p.name, p.kind, p.trajectory) for p in builder.phases[builder.first_contact_phase:]]
-        return self._timed("pregrasp", execute, self.scene, phases, np.array([initial[n] for n in self._names]), start_pose,
-                           hold_s=self.config.slide_rest_s, hold_until_still=True, disturbance=None,
-                           cache=self._physics_states)  # a slide aimed anew begins with the same approach and press
+        record = self._timed("pregrasp", execute, self.scene, phases, initial, start_pose,
+                             hold_s=self.config.slide_rest_s, hold_until_still=True, disturbance=None,
+                             cache=self._physics_states)  # a slide aimed anew begins with the same approach and press
+        return record, commanded_state(self.scene, self.start, [p.trajectory for p in builder.phases])
 
     def _landed(self, start_pose: TablePose, performed: Sequence[Performed], adapted: AdaptedPreshape, current: TablePose,
                 slide: SlidePlan, types: Sequence, bounds: RegionBounds, seed: int,
@@ -668,7 +674,9 @@ class Planner:
             if nearest is None or bounds.distance(landed.x, landed.y) < nearest[0]:
                 nearest = (bounds.distance(landed.x, landed.y), slide, landed)
             if _landed_in(bounds, ended_in, landed):
-                if self._approach_free(grasp.hands, landed) and self._physics_check(grasp.hands, landed) is None:
+                with self._checks_from(self._slid):
+                    lifts = self._approach_free(grasp.hands, landed) and self._physics_check(grasp.hands, landed) is None
+                if lifts:
                     return slide, landed, grasp
                 landings.append((float(np.hypot(landed.x - goal.x, landed.y - goal.y)), slide, landed))
             if k == self.config.slide_corrections:
@@ -811,24 +819,42 @@ class Planner:
             last = replace(last, reason=f"no stable grasp ({why})" if why else last.reason)
         return last
 
+    @contextlib.contextmanager
+    def _checks_from(self, q: np.ndarray | None):
+        """Physics checks made meanwhile start the hands from `q` (`_physics_check`; None: the plan's start)."""
+        previous, self._check_from = self._check_from, q
+        try:
+            yield
+        finally:
+            self._check_from = previous
+
     def _physics_check(self, hands: Sequence[HandGrasp], object_pose: TablePose) -> str | None:
         """Close, squeeze and lift a kinematically stable grasp in physics (`pregrasp.sim`, the
         judge's contact model): the hands start at their approach poses with the fingers open and
         the object at rest at `object_pose`; the phases are the plan's own (approach, dwell,
         `grasp_tail`, the whole lift) and a hold of `physics_hold_s`. Fails when the object rose less than `physics_rise` of it
         (the kinematic test assumes rigid contacts at the planned points; in physics the pads
-        squeeze, roll and slip). Returns the reason it failed, or None."""
-        key = (round(object_pose.x, 4), round(object_pose.y, 4), round(object_pose.yaw, 4),
+        squeeze, roll and slip). The hands come to the approach from where the slides just played
+        leave them (in a search after them, `_checks_from`), else from the plan's start: that
+        decides where the fingers' tendon-coupled joints hang (`commanded_state`; opened after a
+        slide's press, a CD's J0 stood 0.155 rad more flexed than the open hand's nominal values).
+        Returns the reason it failed, or None."""
+        builder = _TrajectoryBuilder(self, 0)
+        for h in hands:
+            builder.state.update(builder._ik_joint_values(h.side, h.approach_arm_q))
+            builder.state.update(h.open_hand_q)
+        before = self.start if self._check_from is None else self._check_from
+        opened = np.array([builder.state[n] for n in self._names])
+        moved = [k for k, n in enumerate(self._names) if opened[k] != before[k]]
+        initial = commanded_state(self.scene, before, [JointTrajectory.from_samples(
+            tuple(self._names[k] for k in moved), np.stack([before[moved], opened[moved]]), self.config.dt)] if moved else [])
+        followers = [p.follower for p in tendon_plays(self.scene)]
+        key = (round(object_pose.x, 4), round(object_pose.y, 4), round(object_pose.yaw, 4), *np.round(initial[followers], 3),
                *((h.side, *np.round(h.arm_q, 4), *np.round(list(h.hand_q.values()), 4)) for h in hands))
         if key in self._physics_verdicts:  # the same grasp again (e.g. after a §4.2 restart)
             return self._physics_verdicts[key]
         if self.physics_checks_used >= (self.caps.physics_checks if self._check_limit is None else self._check_limit):
             return CHECKS_USED_UP
-        builder = _TrajectoryBuilder(self, 0)
-        for h in hands:
-            builder.state.update(builder._ik_joint_values(h.side, h.approach_arm_q))
-            builder.state.update(h.open_hand_q)
-        initial = np.array([builder.state[n] for n in self._names])
         try:
             builder.grasp_tail(hands, object_pose)  # the plan's own last phases
         except PlanningFailure:  # kinematics alone rules it out: no physics check spent on it

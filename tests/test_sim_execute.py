@@ -9,7 +9,8 @@ import pytest
 
 from pregrasp.errors import PlanError, PregraspInputError
 from pregrasp.motion.trajectory import JointTrajectory
-from pregrasp.sim.execute import RECORD_DT, Disturbance, Phase, StillObject, execute, max_window_change, validate_plan
+from pregrasp.sim.execute import (RECORD_DT, Disturbance, Phase, StillObject, commanded_state, execute, max_window_change,
+                                  tendon_plays, validate_plan)
 from pregrasp.sim.judge import judge
 from pregrasp.world.kinematics import SceneQuery
 from tests import sim_fixtures
@@ -248,6 +249,52 @@ def test_unnamed_joints_hold_and_coupled_followers_are_not_commanded():
     others = [i for n, i in index.items() if n not in (moving, follower)]
     assert np.max(np.abs(final[others] - q0[others])) < 0.02
     assert abs(final[index[follower]]) < 0.2  # not driven to 1.0: J1 stayed at 0
+
+
+def test_tendon_plays_are_the_shadow_hands_j0_to_j1_couplings():
+    scene = sim_fixtures.stapler_scene()
+    plays = tendon_plays(scene)
+    names = scene.joint_names
+    pairs = {(names[p.follower].split(":")[-1], names[p.leader].split(":")[-1]) for p in plays}
+    assert pairs == {(f"{f}J0", f"{f}J1") for f in ("FF", "MF", "RF", "LF")}
+    assert len(plays) == 4 * len(scene.robot.sides)
+    play = plays[0]
+    # 0.00705 q_J0 - 0.00805 q_J1 within +-1 mm: with J1 at 0.45, J0 lies in [0.3720, 0.6557]
+    assert (play.c_follower, play.c_leader, play.low, play.high) == pytest.approx((0.00705, -0.00805, -0.001, 0.001))
+    assert play.dragged(0.0, 0.45) == pytest.approx((0.00805 * 0.45 - 0.001) / 0.00705)  # dragged up to the play's end
+    assert play.dragged(0.5, 0.45) == 0.5  # inside the play: stays
+    assert play.dragged(0.9, 0.45) == pytest.approx((0.00805 * 0.45 + 0.001) / 0.00705)
+
+
+def test_commanded_state_drags_followers_by_their_leaders_and_matches_physics():
+    """Flex every right finger's J1 from 0 to 0.9 and back to 0.3: J0 trails at the play's lower
+    end, then at its upper end (0.3 x 0.00805 / 0.00705 + 0.142 = 0.484, not the nominal 0.343);
+    the simulated hand's J0 ends within 10 mrad of that."""
+    scene = sim_fixtures.stapler_scene()
+    robot = scene.robot
+    q0 = scene.home_configuration()
+    index = {n: i for i, n in enumerate(scene.joint_names)}
+    leaders = [robot.hand_joint("right", f"{f}J1") for f in ("FF", "MF", "RF", "LF")]
+    followers = [robot.hand_joint("right", f"{f}J0") for f in ("FF", "MF", "RF", "LF")]
+    names = tuple(leaders + followers)
+    ratio = 0.00805 / 0.00705
+    flex = JointTrajectory.from_samples(names, np.array([[0.0] * 4 + [0.0] * 4, [0.9] * 4 + [0.9 * ratio] * 4]), 1.0)
+    unflex = JointTrajectory.from_samples(names, np.array([[0.9] * 4 + [0.9 * ratio] * 4, [0.3] * 4 + [0.3 * ratio] * 4]), 1.0)
+    q = commanded_state(scene, q0, [flex])
+    assert q[[index[n] for n in leaders]] == pytest.approx([0.9] * 4)
+    assert q[[index[n] for n in followers]] == pytest.approx([(0.00805 * 0.9 - 0.001) / 0.00705] * 4)
+    q = commanded_state(scene, q, [unflex])
+    expected = (0.00805 * 0.3 + 0.001) / 0.00705
+    assert q[[index[n] for n in followers]] == pytest.approx([expected] * 4)
+    assert expected - 0.3 * ratio > 0.1  # the nominal coupled value would be this far off
+    from pregrasp.sim.physics import physics_model
+    model = physics_model(scene)
+    adr = [model.jnt_qposadr[model.joint(n).id] for n in followers]
+    seen: list[np.ndarray] = []
+    phases = [Phase("flex", "preshape", flex), Phase("unflex", "preshape", unflex)]
+    execute(scene, phases, q0, sim_fixtures.grasp_plan().object_pose, settle_s=0.05, hold_s=0.5, disturbance=None,
+            observer=lambda name, data: seen.append(data.qpos[adr].copy()))
+    assert np.max(np.abs(seen[-1] - expected)) < 0.01
 
 
 # --------------------------------------------------------------------------------------------

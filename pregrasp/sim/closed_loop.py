@@ -33,7 +33,7 @@ from pregrasp.plan import Plan
 from pregrasp.planner import Planner
 from pregrasp.grasp.search import PreferredGrasp
 from pregrasp.motion.trajectory import JointTrajectory
-from pregrasp.sim.execute import REST_KIND, Disturbance, ExecutionRecord, Observer, Phase, PhaseRecord, execute
+from pregrasp.sim.execute import REST_KIND, Disturbance, ExecutionRecord, Observer, Phase, PhaseRecord, execute, tendon_plays
 from pregrasp.sim.judge import Rectangle, Verdict, judge
 from pregrasp.sim.run_plan import sim_phases
 from pregrasp.world.kinematics import SceneQuery
@@ -65,6 +65,16 @@ def planned_grasp(scene: Scene, plan: Plan, query: SceneQuery | None = None) -> 
     found_at = plan.grasp_object_pose or plan.final_pose
     return PreferredGrasp.from_world(plan.grasp_type, {s: query.palm_pose(s) for s in plan.hands}, found_at,
                                      keep_planned=found_at != plan.final_pose)
+
+
+def replanning_start(scene: Scene, command: np.ndarray, data: mujoco.MjData) -> np.ndarray:
+    """Where a re-plan starts the robot (`scene.joint_names` order): each servo at its command
+    (the arm at rest after the slide's retreat), each tendon-coupled finger joint where it hangs
+    in `data` (execution never commands those; the planner's physics starts from them)."""
+    start = np.array(command, dtype=float, copy=True)
+    for play in tendon_plays(scene):
+        start[play.follower] = data.qpos[scene.qpos_index[play.follower]]
+    return start
 
 
 @dataclass(frozen=True, eq=False)
@@ -110,17 +120,18 @@ def execute_closed_loop(scene: Scene, plan: Plan, planner: Planner, disturbance:
             notes.append("after a slide the object is tilted: the rest of the plan goes on unchanged")
             return None
         new = None
+        start = replanning_start(scene, command, data)
         prefer = planned_grasp(scene, current, query)  # checked first: the object lies within mm of where it was planned
         slides_left = sum(p.kind == "retreat" for p in current.phases) - retreats  # each slide ends in a retreat
         if current.final_region is None and slides_left <= 0:  # the rest: a grasp in place
-            new = planner.plan(pose, plan.strategy, plan.seed, start=command, in_place=True, prefer=prefer)
+            new = planner.plan(pose, plan.strategy, plan.seed, start=start, in_place=True, prefer=prefer)
             if not new.success:
                 replans.append(new)
                 notes.append(f"re-planned the grasp in place at ({pose.x:.3f}, {pose.y:.3f}, {pose.yaw:.2f}): failed; "
                              "the whole plan is re-planned")
                 new = None
         if new is None:
-            new = planner.plan(pose, plan.strategy, plan.seed, start=command, prefer=prefer)
+            new = planner.plan(pose, plan.strategy, plan.seed, start=start, prefer=prefer)
         replans.append(new)
         if not new.success:
             notes.append(f"re-planned from ({pose.x:.3f}, {pose.y:.3f}, {pose.yaw:.2f}): failed ({new.failure[:200]}); "

@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import copy
 import difflib
+import functools
 import hashlib
 import math
 import time
@@ -45,7 +46,7 @@ import numpy as np
 
 from pregrasp.errors import PlanError
 from pregrasp.motion.trajectory import JointTrajectory
-from pregrasp.sim.physics import PhysicsSettings, geom_groups, physics_model, settings_for
+from pregrasp.sim.physics import PhysicsSettings, coupling_tendons, geom_groups, physics_model, settings_for
 from pregrasp.world.scene import OBJECT_BODY, Scene, Table, TablePose, scene_with_sides
 
 PHASE_KINDS = ("approach", "preshape", "close", "squeeze", "slide", "grasp", "lift", "move", "release", "retreat", "rest")
@@ -161,6 +162,79 @@ def actuated_joints(scene: Scene) -> frozenset[str]:
     return frozenset(
         m.joint(int(m.actuator_trnid[a, 0])).name for a in range(m.nu) if m.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT
     )
+
+
+@dataclass(frozen=True)
+class TendonPlay:
+    """A joint without a servo coupled to one with a servo by a tendon with play (the Shadow
+    Hand's J0 follows J1: −1 mm ≤ 0.00705 q_J0 − 0.00805 q_J1 ≤ 1 mm, ±0.14 rad of J0):
+    low ≤ c_follower q_follower + c_leader q_leader ≤ high; joints as indices into
+    `scene.joint_names`."""
+
+    follower: int
+    leader: int
+    c_follower: float
+    c_leader: float
+    low: float
+    high: float
+
+    def dragged(self, q_follower: float, q_leader: float) -> float:
+        """Where the follower is once the leader is at `q_leader`: where it was, unless the play
+        has run out, which drags it to the play's end."""
+        a = (self.low - self.c_leader * q_leader) / self.c_follower
+        b = (self.high - self.c_leader * q_leader) / self.c_follower
+        return min(max(q_follower, min(a, b)), max(a, b))
+
+
+@functools.lru_cache(maxsize=32)
+def tendon_plays(scene: Scene) -> tuple[TendonPlay, ...]:
+    """The scene's two-joint coupling tendons with play (`coupling_tendons`) whose one joint has a
+    servo and whose other has none."""
+    m = scene.model
+    index = {name: i for i, name in enumerate(scene.joint_names)}
+    driven = actuated_joints(scene)
+    out = []
+    for t in coupling_tendons(m):
+        adr = int(m.tendon_adr[t])
+        (ja, ca), (jb, cb) = [(m.joint(int(m.wrap_objid[adr + i])).name, float(m.wrap_prm[adr + i])) for i in (0, 1)]
+        if ja in driven:
+            (ja, ca), (jb, cb) = (jb, cb), (ja, ca)
+        if ja in driven or jb not in driven or ja not in index or jb not in index:
+            continue
+        out.append(TendonPlay(index[ja], index[jb], ca, cb, float(m.tendon_range[t, 0]), float(m.tendon_range[t, 1])))
+    return tuple(out)
+
+
+def commanded_state(scene: Scene, q: np.ndarray, trajectories: Sequence[JointTrajectory]) -> np.ndarray:
+    """The robot's joint positions (`scene.joint_names` order) once `trajectories` have been
+    commanded in turn from positions `q` and the servos have arrived: every joint at its last
+    value, except the followers of tendons with play (`tendon_plays`), which execution never
+    commands: each stays where it was until the play runs out and its leader drags it along
+    (`TendonPlay.dragged` at every sample; exact for the piecewise-linear commands between them).
+
+    The planner's physics checks start here instead of simulating the free motions before
+    them. Approximation: neither gravity nor the arm's accelerations move a follower within
+    its play (a CD's slide, Table 2 pose 9: these J0 values within 4 mrad of the simulated
+    ones after the 7 s approach; the followers at their nominal coupled values instead were
+    43 mrad off, and the slide then left the CD 6 mm and 3° from where execution left it)."""
+    out = np.array(q, dtype=float, copy=True)
+    index = {name: i for i, name in enumerate(scene.joint_names)}
+    plays = tendon_plays(scene)
+    followers = {p.follower for p in plays}
+    for traj in trajectories:
+        cols = np.array([index[n] for n in traj.joint_names], dtype=int)
+        keep = np.array([c not in followers for c in cols], dtype=bool)
+        positions = np.asarray(traj.positions, dtype=float)
+        moved = [p for p in plays if p.leader in set(cols[keep].tolist())]
+        if moved:
+            leaders = {int(c): positions[:, k] for k, c in enumerate(cols) if keep[k]}
+            for p in moved:
+                qf = float(out[p.follower])
+                for ql in leaders[p.leader]:
+                    qf = p.dragged(qf, float(ql))
+                out[p.follower] = qf
+        out[cols[keep]] = positions[-1, keep]
+    return out
 
 
 def max_window_change(trajectory: JointTrajectory, window: float = JUMP_WINDOW_S,
