@@ -11,7 +11,8 @@ import pytest
 from pregrasp.grasp.search import GraspSearch
 from pregrasp.knowledge.loader import load_database
 from pregrasp.planner import Planner
-from pregrasp.sim.closed_loop import execute_closed_loop, planned_grasp
+from pregrasp.sim.closed_loop import execute_closed_loop, planned_grasp, replanning_start
+from pregrasp.sim.execute import tendon_plays
 from pregrasp.world.scene import table_pose_of
 from pregrasp.sim.run_plan import execute_plan
 from pregrasp.world.kinematics import SceneQuery
@@ -169,3 +170,22 @@ def test_the_planned_grasp_is_re_planned_first(tin, monkeypatch):
     # the slide turned the tin (16-17 deg): the palms moved with it, or left as planned, may
     # not close to a stable grasp there; a few candidates of the same type at most then
     assert again.stats["grasp_candidates"] <= 4
+
+
+def test_a_re_plan_starts_the_fingers_coupled_joints_where_they_hang():
+    """`replanning_start`: every servo at its command, each tendon-coupled J0 (no servo) where
+    the simulation has it, not at the value its command row happens to carry."""
+    scene = scene_for(load_library_object("stapler"))
+    command = scene.home_configuration()
+    data = mujoco.MjData(scene.model)
+    data.qpos[scene.qpos_index] = command
+    plays = tendon_plays(scene)
+    hanging = {p.follower: 0.05 * (k + 1) for k, p in enumerate(plays)}
+    for follower, value in hanging.items():
+        data.qpos[scene.qpos_index[follower]] = value
+    arm = scene.joint_names.index(scene.robot.arm_joints("right")[0])
+    data.qpos[scene.qpos_index[arm]] += 0.3  # a servo still on its way: the re-plan starts at its command
+    start = replanning_start(scene, command, data)
+    assert start[list(hanging)] == pytest.approx(list(hanging.values()))
+    others = [k for k in range(len(command)) if k not in hanging]
+    assert np.array_equal(start[others], command[others])
