@@ -11,7 +11,7 @@ import pytest
 from pregrasp.grasp.search import GraspSearch
 from pregrasp.knowledge.loader import load_database
 from pregrasp.planner import Planner
-from pregrasp.sim.closed_loop import execute_closed_loop, planned_grasp, replanning_start
+from pregrasp.sim.closed_loop import execute_closed_loop, landed_as_planned, planned_grasp, replanning_start
 from pregrasp.sim.execute import tendon_plays
 from pregrasp.world.scene import table_pose_of
 from pregrasp.sim.run_plan import execute_plan
@@ -94,7 +94,7 @@ def test_closed_loop_recovers_when_the_object_is_nudged_after_the_slide(tin):
 def test_a_plan_whose_rest_is_a_grasp_in_place_re_plans_only_that_grasp(tin, monkeypatch):
     """A plan whose slide ends outside every final region and whose rest is a grasp where the
     object lies (a §4.2 partial slide, then the grasp in place; here the tin's plan with its
-    region taken away): after the slide the closed loop asks the planner for that grasp alone
+    region taken away, nudged after the slide): the closed loop asks the planner for that grasp alone
     (`in_place`), not for a new plan that would slide again, and executes it. (Whether it lifts
     the tin is physics' verdict: this two-palm grasp passed the planner's check and rose 7 cm in
     the closed loop, short of the judge's 10.)"""
@@ -110,7 +110,7 @@ def test_a_plan_whose_rest_is_a_grasp_in_place_re_plans_only_that_grasp(tin, mon
         return original(pose, *args, **kwargs)
 
     monkeypatch.setattr(planner, "plan", recording)
-    result = execute_closed_loop(scene, grasp_after_slide, planner, disturbance=False)
+    result = execute_closed_loop(scene, grasp_after_slide, planner, disturbance=False, nudge=_nudge(scene))
     assert calls == [True]
     replanned = result.replans[0]
     assert replanned.success and not replanned.slid and replanned.stats.get("grasped_in_place")
@@ -189,3 +189,28 @@ def test_a_re_plan_starts_the_fingers_coupled_joints_where_they_hang():
     assert start[list(hanging)] == pytest.approx(list(hanging.values()))
     others = [k for k in range(len(command)) if k not in hanging]
     assert np.array_equal(start[others], command[others])
+
+
+def test_an_object_lying_where_the_plan_put_it_is_not_re_planned(tin, monkeypatch):
+    """After the last slide, an object within 2 mm and 2° of where the planner's physics left it
+    (here: put back exactly there) is not re-planned: the plan's own grasp, checked in physics
+    there, goes on (the tin as execution leaves it lies about 2 mm off and is re-planned)."""
+    scene, planner, plan = tin
+    calls = []
+    original = planner.plan
+    monkeypatch.setattr(planner, "plan", lambda *a, **k: calls.append(1) or original(*a, **k))
+    landed = scene.object_pose_qpos(plan.final_pose)
+
+    def put_back(data: mujoco.MjData) -> None:
+        data.qpos[scene.object_qpos] = landed
+        data.qvel[:] = 0.0
+
+    result = execute_closed_loop(scene, plan, planner, disturbance=False, nudge=put_back)
+    assert calls == [] and result.replans == ()
+    assert len(result.notes) == 1 and "lies where the plan put it" in result.notes[0]
+    executed = [p.name for p in result.record.phases if p.kind != "rest"]
+    assert executed == [p.name for p in plan.phases]
+    assert result.verdict.success, result.verdict.reasons
+    assert landed_as_planned(TablePose(0.5, 0.0, math.pi - 0.01), TablePose(0.5015, 0.001, -math.pi + 0.02))
+    assert not landed_as_planned(TablePose(0.5, 0.0, 0.0), TablePose(0.5025, 0.0, 0.0))
+    assert not landed_as_planned(TablePose(0.5, 0.0, 0.0), TablePose(0.5, 0.0, math.radians(2.5)))

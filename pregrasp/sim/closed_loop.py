@@ -9,7 +9,9 @@ bat released from its drag was still rolling and the grasp closed 1.5 cm from wh
 stopped), takes the object's actual pose from the simulation (as the paper's robot took it
 from its vision system) and asks the planner for a new plan from that pose and the robot's
 current configuration: another slide if the object is not in a final region, else the final
-grasp (Fig. 7b). Each re-plan tries the grasp of the plan being executed first
+grasp (Fig. 7b). After the plan's last slide, an object lying where the plan put it (within
+`LANDED_AS_PLANNED_M` and `LANDED_AS_PLANNED_RAD`: where the planner's physics left it and
+checked the plan's grasp) is not re-planned: the plan goes on. Each re-plan tries the grasp of the plan being executed first
 (`planned_grasp`, `Planner.plan(prefer=...)`): the object lies within a few mm of where that
 plan put it (Table 2, 18 poses: median 1 mm, 90th percentile 4.6 mm). When the rest of the
 plan is a grasp where the object lies outside any final region (after a §4.2 partial slide, the planner found no slide into F
@@ -23,6 +25,7 @@ the old plan (and the record says so).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -37,7 +40,16 @@ from pregrasp.sim.execute import REST_KIND, Disturbance, ExecutionRecord, Observ
 from pregrasp.sim.judge import Rectangle, Verdict, judge
 from pregrasp.sim.run_plan import sim_phases
 from pregrasp.world.kinematics import SceneQuery
-from pregrasp.world.scene import Scene, table_pose_of
+from pregrasp.world.scene import Scene, TablePose, table_pose_of
+
+LANDED_AS_PLANNED_M = 0.002
+LANDED_AS_PLANNED_RAD = math.radians(2.0)
+"""After its last slide, an object this near the plan's final pose (position and yaw) lies where
+the planner's physics put it, and where the plan's grasp was closed and lifted in physics: the
+plan goes on without re-planning. (The planner's physics of a slide and execution's agree to
+0.0–0.8 mm and 0.0–1.4° since the tendon-coupled finger joints start where execution leaves them,
+docs/physics.md; re-planned there, the planner did not always find the plan's own grasp again and
+slid the object once more.)"""
 
 Nudge = Callable[[mujoco.MjData], None]
 """Changes the simulation state after each slide, before re-planning (tests: move the object)."""
@@ -75,6 +87,12 @@ def replanning_start(scene: Scene, command: np.ndarray, data: mujoco.MjData) -> 
     for play in tendon_plays(scene):
         start[play.follower] = data.qpos[scene.qpos_index[play.follower]]
     return start
+
+
+def landed_as_planned(pose: TablePose, planned: TablePose) -> bool:
+    """Whether `pose` lies within `LANDED_AS_PLANNED_M` and `LANDED_AS_PLANNED_RAD` of `planned`."""
+    turn = abs(math.remainder(pose.yaw - planned.yaw, 2.0 * math.pi))
+    return math.hypot(pose.x - planned.x, pose.y - planned.y) <= LANDED_AS_PLANNED_M and turn <= LANDED_AS_PLANNED_RAD
 
 
 @dataclass(frozen=True, eq=False)
@@ -119,10 +137,14 @@ def execute_closed_loop(scene: Scene, plan: Plan, planner: Planner, disturbance:
         if pose is None:
             notes.append("after a slide the object is tilted: the rest of the plan goes on unchanged")
             return None
+        slides_left = sum(p.kind == "retreat" for p in current.phases) - retreats  # each slide ends in a retreat
+        if slides_left <= 0 and current.final_pose is not None and landed_as_planned(pose, current.final_pose):
+            notes.append(f"after the slide the object lies where the plan put it ({pose.x:.3f}, {pose.y:.3f}, {pose.yaw:.2f}): "
+                         "the plan goes on")
+            return None
         new = None
         start = replanning_start(scene, command, data)
         prefer = planned_grasp(scene, current, query)  # checked first: the object lies within mm of where it was planned
-        slides_left = sum(p.kind == "retreat" for p in current.phases) - retreats  # each slide ends in a retreat
         if current.final_region is None and slides_left <= 0:  # the rest: a grasp in place
             new = planner.plan(pose, plan.strategy, plan.seed, start=start, in_place=True, prefer=prefer)
             if not new.success:
