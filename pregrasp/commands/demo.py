@@ -2,7 +2,8 @@
 
 Plans the acquisition with the pre-grasp strategy (all four phases), writes the plan and an
 animation of the planned motion, then executes the plan in MuJoCo physics — closed loop by
-default: after the slide the object's actual pose is read and the rest re-planned (§6.5) —
+default: after the slide the object's actual pose is read and, unless it lies where the plan
+put it, the rest re-planned (§6.5) —
 judges it and films the execution.
 """
 

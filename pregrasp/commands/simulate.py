@@ -21,7 +21,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     parser.add_argument("plan", metavar="PLAN.json")
     parser.add_argument("--video", metavar="FILE.mp4|.gif", help="record the execution")
     parser.add_argument("--closed-loop", action="store_true",
-                        help="after each slide, read the object's actual pose and re-plan the rest from there (paper §6.5)")
+                        help="after each slide, read the object's actual pose and re-plan the rest from there unless it lies where "
+                             "the plan put it (paper §6.5)")
     parser.add_argument("--no-disturbance", action="store_true", help="skip the 10 x weight push test")
     parser.add_argument("--force", action="store_true", help="overwrite --video if it exists")
     add_robot_argument(parser)
