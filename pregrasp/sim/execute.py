@@ -216,7 +216,7 @@ def commanded_state(scene: Scene, q: np.ndarray, trajectories: Sequence[JointTra
     them. Approximation: neither gravity nor the arm's accelerations move a follower within
     its play (a CD's slide, Table 2 pose 9: these J0 values within 4 mrad of the simulated
     ones after the 7 s approach; the followers at their nominal coupled values instead were
-    43 mrad off, and the slide then left the CD 6 mm and 3° from where execution left it)."""
+    43–47 mrad off, and the slide then left the CD 5.5 mm and 3.2° from where execution left it)."""
     out = np.array(q, dtype=float, copy=True)
     index = {name: i for i, name in enumerate(scene.joint_names)}
     plays = tendon_plays(scene)
