@@ -40,7 +40,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--no-video", action="store_true", help="skip filming the physics execution (faster)")
     parser.add_argument("--open-loop", action="store_true",
-                        help="execute the plan as planned (default: closed loop, re-planning after the slide as on the paper's humanoid, §6.5)")
+                        help="execute the plan as planned (default: closed loop, re-planning after the slide, unless the CD lies where "
+                             "the plan put it, as on the paper's humanoid, §6.5)")
     return parser
 
 
@@ -70,7 +71,7 @@ def run(args: argparse.Namespace) -> CommandResult:
         animation = out_dir / "planned.gif"
         write_frames(scene.model, (d for _, _, d in frames(scene, plan, fps=5.0)), view, animation, 5.0, width=480, height=360)
         files["planned_animation"] = str(animation)
-        loop = "open loop" if args.open_loop else "closed loop: re-planning after the slide"
+        loop = "open loop" if args.open_loop else "closed loop: re-planning after the slide if the CD lies off the plan"
         _log(f"executing the plan in physics ({loop}) and judging it ...")
         film = None if args.no_video else Film(scene)
         if args.open_loop:
