@@ -642,11 +642,12 @@ class Planner:
         # ends, as the physics check starts at the grasp approach (a stapler's 8 of 19 s simulated),
         # with the fingers' tendon-coupled joints where those commands leave them (`commanded_state`)
         initial = commanded_state(self.scene, self.start, [p.trajectory for p in builder.phases[: builder.first_contact_phase]])
-        phases = [Phase(p.name, p.kind, p.trajectory) for p in builder.phases[builder.first_contact_phase:]]
+        contact = builder.phases[builder.first_contact_phase:]
+        phases = [Phase(p.name, p.kind, p.trajectory) for p in contact]
         record = self._timed("pregrasp", execute, self.scene, phases, initial, start_pose,
                              hold_s=self.config.slide_rest_s, hold_until_still=True, disturbance=None,
                              cache=self._physics_states)  # a slide aimed anew begins with the same approach and press
-        return record, commanded_state(self.scene, self.start, [p.trajectory for p in builder.phases])
+        return record, commanded_state(self.scene, initial, [p.trajectory for p in contact])
 
     def _landed(self, start_pose: TablePose, performed: Sequence[Performed], adapted: AdaptedPreshape, current: TablePose,
                 slide: SlidePlan, types: Sequence, bounds: RegionBounds, seed: int,

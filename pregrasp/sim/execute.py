@@ -225,12 +225,11 @@ def commanded_state(scene: Scene, q: np.ndarray, trajectories: Sequence[JointTra
         cols = np.array([index[n] for n in traj.joint_names], dtype=int)
         keep = np.array([c not in followers for c in cols], dtype=bool)
         positions = np.asarray(traj.positions, dtype=float)
-        moved = [p for p in plays if p.leader in set(cols[keep].tolist())]
-        if moved:
-            leaders = {int(c): positions[:, k] for k, c in enumerate(cols) if keep[k]}
-            for p in moved:
+        column = {int(c): k for k, c in enumerate(cols) if keep[k]}  # commanded joint -> its column
+        for p in plays:
+            if p.leader in column:
                 qf = float(out[p.follower])
-                for ql in leaders[p.leader]:
+                for ql in positions[:, column[p.leader]]:
                     qf = p.dragged(qf, float(ql))
                 out[p.follower] = qf
         out[cols[keep]] = positions[-1, keep]
