@@ -54,6 +54,8 @@ def main() -> None:
     parser.add_argument("--runs", type=int, default=15)
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
+    if args.runs < 1:
+        parser.error(f"--runs must be at least 1, not {args.runs}")
     values = np.random.default_rng(0).random(1_000_000)
     unit = statistics.median(timed(lambda: np.sort(values), args.runs))
     rows = []
