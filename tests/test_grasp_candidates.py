@@ -197,3 +197,39 @@ def test_a_preferred_grasp_moves_with_the_object_and_is_tried_first(bat_planner,
     search.preferred = preferred
     again = search.search(template, moved)
     assert again.success and again.candidates == 1 and made == []
+
+
+def test_a_search_after_a_kinematic_one_skips_the_candidates_it_ruled_out(bat_planner, monkeypatch):
+    """The planner searches a slide's goal by kinematics alone, then again with every stable
+    candidate checked in physics. The candidates before the first stable one are counted, not
+    evaluated again, and the second search is the one a fresh search makes: the same candidates
+    validated with the same arm poses, the same count, reason and rejections."""
+    query, config = bat_planner.query, bat_planner.grasps.config
+    template = template_from_grasp_type(load_database().grasp_types["top_grasp"])
+    limit = 0
+
+    def checked_search(search: GraspSearch) -> tuple[object, list, dict]:
+        validated = []
+        search.validate = lambda hands, pose: validated.append(hands[0].arm_q) or "not lifted in physics"  # a check refusing all
+        before = dict(search.rejections)
+        result = search.search(template, BAT_IN_FRONT, limit=limit)
+        added = {why: n - before.get(why, 0) for why, n in search.rejections.items() if n != before.get(why, 0)}
+        return result, validated, added
+
+    planned = GraspSearch(query, config)
+    first = planned.search(template, BAT_IN_FRONT)  # by kinematics: validate is None
+    assert first.success and first.candidates > 3
+    limit = first.candidates + 4
+    evaluated = []
+    evaluate = planned._evaluate
+    monkeypatch.setattr(planned, "_evaluate", lambda *args: evaluated.append(1) or evaluate(*args))
+    again, validated, added = checked_search(planned)
+    expected, expected_validated, expected_added = checked_search(GraspSearch(query, config))
+    assert len(evaluated) == limit - first.candidates + 1  # from the first stable candidate on
+    assert not again.success and again.candidates == expected.candidates == limit
+    assert again.reason == expected.reason
+    assert added == expected_added and added.get("not lifted in physics", 0) >= 1
+    assert len(validated) == len(expected_validated)
+    # (a fresh search's own IK solvers agree with another's to ~1e-12 rad, not to the bit)
+    assert all(np.asarray(a) == pytest.approx(np.asarray(b), abs=1e-9) for a, b in zip(validated, expected_validated))
+    assert np.array_equal(validated[0], first.hands[0].arm_q)

@@ -31,6 +31,7 @@ positions and angles) up to `refinements` times (§5.4: "denser sampling").
 
 from __future__ import annotations
 
+import hashlib
 import math
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -128,6 +129,18 @@ class GraspResult:
     object_pose: TablePose | None = None  # where the object lay for the search that found the grasp
 
 
+@dataclass
+class _FailedPrefix:
+    """The first `count` candidates of a search's sequence, each found unstable by kinematics
+    alone (or unreachable, or in collision), and what evaluating them left behind: each arm's last
+    collision-free grasp pose (`GraspSearch._placed`, the next candidate's IK seed) and the
+    rejections they added. Evaluation is deterministic, so a search of the same sequence skips them."""
+
+    count: int
+    placed: dict[str, tuple[np.ndarray, ...]]
+    rejections: dict[str, int]
+
+
 @dataclass(frozen=True)
 class PreferredGrasp:
     """A grasp tried before any candidate of its type: its palm poses in the object's table frame
@@ -195,6 +208,7 @@ def palm_squeeze(template: GraspTemplate) -> bool:
 
 ARMS_CANNOT_LIFT = "cannot lift (IK)"  # a validation's verdict on the arm poses by kinematics alone (`GraspSearch._evaluate`)
 CHECKS_USED_UP = "physics check budget used up"  # a validation that can check no more grasps: the search ends (`GraspSearch.search`)
+KEPT_FAILURE_PREFIXES = 64  # searches whose kinematic failures a search keeps (`GraspSearch._FailedPrefix`)
 KEPT_CANDIDATE_LISTS = 64  # candidate lists a search keeps (`GraspSearch._kept_candidates`): the poses of a plan and the next
 
 
@@ -342,6 +356,7 @@ class GraspSearch:
         self._placed: dict[str, tuple[np.ndarray, ...]] = {}  # per arm, its last collision-free grasp pose in this search
         self._candidate_lists: dict[tuple, tuple[Pose, ...]] = {}  # `_kept_candidates`, oldest first
         self.preferred: PreferredGrasp | None = None  # tried first by `search` for its grasp type
+        self._failed_prefixes: dict[bytes, _FailedPrefix] = {}  # `_prefix_key`, oldest first
 
     def _reject(self, why: str) -> None:
         self.rejections[why] = self.rejections.get(why, 0) + 1
@@ -922,7 +937,12 @@ class GraspSearch:
 
     def search(self, template: GraspTemplate, object_pose: TablePose, started: float | None = None, limit: int | None = None) -> GraspResult:
         """The first stable grasp of `template` for the object at `object_pose` (module docstring),
-        trying at most `limit` candidates (default: the configuration's `max_candidates`)."""
+        trying at most `limit` candidates (default: the configuration's `max_candidates`).
+
+        Candidates that an earlier search of the same sequence (`_prefix_key`) found unstable by
+        kinematics alone are counted, not evaluated again (`_FailedPrefix`): the planner searches
+        a slide's goal by kinematics, then the same goal with each stable candidate checked in
+        physics, and the candidates before the first stable one fail the same way both times."""
         limit = self.config.max_candidates if limit is None else min(limit, self.config.max_candidates)
         started = time.perf_counter() if started is None else started
         self.query.set_object(object_pose)
@@ -932,11 +952,36 @@ class GraspSearch:
         tried = 0
         lead = template.hands[0]
         preferred = self.preferred
-        if preferred is not None and preferred.grasp_type == template.name and set(preferred.palms) == set(template.hands):
+        prefers = preferred is not None and preferred.grasp_type == template.name and set(preferred.palms) == set(template.hands)
+        key = self._prefix_key(template, object_pose, preferred if prefers else None)
+        known = self._failed_prefixes.pop(key, None)
+        prefix = known if known is not None else _FailedPrefix(0, {}, {})
+        self._failed_prefixes[key] = prefix  # the most recently used last
+        if len(self._failed_prefixes) > KEPT_FAILURE_PREFIXES:
+            self._failed_prefixes.pop(next(iter(self._failed_prefixes)))
+        counted = dict(self.rejections)
+
+        def evaluate(palms: Mapping[str, Pose]):
+            index = tried - 1
+            if index < prefix.count:  # known to fail by kinematics: its arm poses and rejections as then
+                if index == prefix.count - 1:
+                    self._placed = dict(prefix.placed)
+                    for why, n in prefix.rejections.items():
+                        self.rejections[why] = self.rejections.get(why, 0) + n
+                return None
+            result = self._evaluate(template, palms)
+            if result is None and self.validate is None and index == prefix.count:
+                # one more candidate that kinematics rules out, right after the known ones
+                prefix.count += 1
+                prefix.placed = dict(self._placed)
+                prefix.rejections = {why: n - counted.get(why, 0) for why, n in self.rejections.items() if n != counted.get(why, 0)}
+            return result
+
+        if prefers:
             for palms in preferred.tries(object_pose)[:limit]:
                 tried += 1
                 self.query.set_configuration(home)
-                ended = self._ended(template, self._evaluate(template, palms), tried, started, object_pose)
+                ended = self._ended(template, evaluate(palms), tried, started, object_pose)
                 if ended is not None:
                     return ended
         mirror = self._side_normals(template.approach[lead], object_pose)[0]  # the lead's side: what the hands are mirrored across
@@ -955,10 +1000,25 @@ class GraspSearch:
                 for other in template.hands[1:]:
                     # the other hand mirrors the lead's palm through the object's vertical plane
                     palms[other] = self._mirror_palm(palm, object_pose, mirror) if i < len(per_hand[other]) else per_hand[other][0]
-                ended = self._ended(template, self._evaluate(template, palms), tried, started, object_pose)
+                ended = self._ended(template, evaluate(palms), tried, started, object_pose)
                 if ended is not None:
                     return ended
         return GraspResult(False, template.name, (), (), 0.0, tried, f"no stable grasp among {tried} candidates", time.perf_counter() - started)
+
+    def _prefix_key(self, template: GraspTemplate, object_pose: TablePose, preferred: PreferredGrasp | None) -> bytes:
+        """What decides a search's candidates and their evaluation by kinematics: the template,
+        the object's pose, the configuration, the extra IK seeds and the preferred palms tried
+        first (the scene and robot are the search's own)."""
+        h = hashlib.sha256(repr((template, object_pose, self.config)).encode())
+        for side in sorted(self.seeds):
+            h.update(side.encode())
+            for q in self.seeds[side]:
+                h.update(np.asarray(q, dtype=float).tobytes())
+        if preferred is not None:
+            for palms in preferred.tries(object_pose):
+                for side in sorted(palms):
+                    h.update(side.encode() + palms[side].pos.tobytes() + palms[side].rot.tobytes())
+        return h.digest()
 
     @staticmethod
     def _ended(template: GraspTemplate, result, tried: int, started: float, object_pose: TablePose) -> GraspResult | None:
