@@ -444,7 +444,7 @@ class Planner:
                                 landed = slide.target
                                 if self.config.physics_check:  # where physics puts the object, not where the slide aimed
                                     slide, landed, grasp = self._landed(pose, performed, adapted, current, slide, types, bounds,
-                                                                        seed, started)
+                                                                        seed, started, grasp)
                                 if grasp.success:
                                     return self._build(pose, landed, [*performed, (adapted, slide, landed)], preshape.name, grasp,
                                                        category, manipulation.name, bounds, "pregrasp", seed, started)
@@ -651,10 +651,13 @@ class Planner:
 
     def _landed(self, start_pose: TablePose, performed: Sequence[Performed], adapted: AdaptedPreshape, current: TablePose,
                 slide: SlidePlan, types: Sequence, bounds: RegionBounds, seed: int,
-                started: float) -> tuple[SlidePlan, TablePose, GraspResult]:
+                started: float, kinematic: GraspResult) -> tuple[SlidePlan, TablePose, GraspResult]:
         """The slide as physics plays it (`_physics_slides`): the slide, where it leaves the object,
         and a grasp that lifts the object there. Once the slide has been played and left the
-        object upright, the grasp is searched at the slide's goal g, each candidate checked in
+        object upright in F, the grasp found at the slide's goal g by kinematics alone
+        (`kinematic`) is checked in physics where the object landed (l) first: the first
+        candidate of the search below, and the check its grasp would get at l. Else the grasp is
+        searched at g, each candidate checked in
         physics, and the grasp found is checked where the object landed (l); an unsuccessful
         search is returned as it is (G_f holds no grasp at g). When the object falls short of F
         or that grasp does not lift it at l, the slide is aimed past its target by the shortfall
@@ -667,6 +670,10 @@ class Planner:
         goal = slide.target
         landings: list[tuple[float, SlidePlan, TablePose]] = []
         slide, ended_in, landed = self._played(start_pose, performed, adapted, slide, goal, bounds, seed)
+        if kinematic.success and _landed_in(bounds, ended_in, landed):
+            with self._checks_from(self._slid):
+                if self._approach_free(kinematic.hands, landed) and self._physics_check(kinematic.hands, landed) is None:
+                    return slide, landed, kinematic
         grasp = self._grasp_after(types, slide, goal, started)  # the slide has left the object upright
         if not grasp.success:
             return slide, goal, grasp

@@ -36,6 +36,28 @@ def test_cd_mid_table_plan_passes_the_physics_check():
     assert plan.success, plan.failure
 
 
+def test_a_slide_that_lands_in_its_region_spends_one_physics_check(monkeypatch):
+    """The grasp that kinematics found at the slide's goal is lifted in physics where the slide
+    left the object, before any grasp is searched at the goal with physics checks: a food
+    container slid into the region in front of the body (protocol pose 2) is planned with one
+    check, at its final pose, and passes it (before: one at the goal, then the same grasp at the
+    landing)."""
+    lifts = []
+    lift = Planner._physics_lift
+
+    def recorded(self, builder, initial, hands, object_pose):
+        why = lift(self, builder, initial, hands, object_pose)
+        lifts.append((object_pose, why))
+        return why
+
+    monkeypatch.setattr(Planner, "_physics_lift", recorded)
+    planner = Planner(scene_for(load_library_object("food_container")), load_database())
+    plan = planner.plan(TablePose(0.4053933723615354, 0.03581470681986376, 0.2605085298868297), "pregrasp", seed=2)
+    assert plan.success and plan.slid, plan.failure
+    assert plan.stats["physics_slides"] == 1
+    assert lifts == [(plan.final_pose, None)]
+
+
 def test_cd_mid_table_is_slid_to_the_edge_and_grasped(cd_plan):
     assert cd_plan.success, cd_plan.failure
     assert cd_plan.slid and cd_plan.category == "flat" and cd_plan.manipulation == "slide_to_table_edge"
