@@ -356,6 +356,15 @@ class Planner:
             except PlanningFailure as failure:
                 plan = None
                 reasons.append(str(failure))
+            if plan is None and k == 0 and self.config.fallback_shares and self._budget_left(started) > 0:
+                # before other categories' templates: the grasp where the object lies at first,
+                # with every grasp type not searched there yet (the category's §4.2 slides may
+                # have moved it before its own search in place: a bat at Table 2 pose 10 and a
+                # stapler at pose 5 found no plan in 94 and 36 s of three categories' slides and
+                # searches; searched where they lay first, a top span grasp and a side wrap lifted
+                # them, in plans of 39 and 30 s, both confirmed in physics)
+                self._grant(self.config.fallback_shares[0])
+                plan = self._grasped_in_place(category, pose, pose, [], tried_in_place, seed, started, reasons)
             if plan is not None:
                 return plan
             text = "; ".join(dict.fromkeys(reasons))[: 2000 // len(categories)]  # each category's reasons get their part of the message
@@ -481,31 +490,40 @@ class Planner:
             self.stats["restarts"] = self.stats.get("restarts", 0) + 1
             performed.append((best_partial[2], best_partial[1], reached))
             current = reached
-        # Beyond the paper (its planner fails here): no manipulation ended in a grasp — try the
-        # category's grasp types where the object lies, then the database's others (§7.2's
-        # "hand shapes from similar grasp classes": where a §4.2 slide left a jug, a box's
-        # two-handed side grasp held it); whether one fits comes out of the grasp search (a
-        # narrow box that would tip when slid may still be graspable in place).
+        return self._grasped_in_place(category, pose, current, performed, tried_in_place if current is pose else set(), seed,
+                                      started, failures)  # §4.2 slides moved the object: every grasp type is new there
+
+    def _grasped_in_place(self, category: ObjectCategory, pose: TablePose, current: TablePose, performed: Sequence[Performed],
+                          searched: set[str], seed: int, started: float, failures: list[str]) -> Plan | None:
+        """Beyond the paper (its planner fails here): no manipulation ended in a grasp — try the
+        category's grasp types where the object lies at `current` (after the slides `performed`
+        from `pose`), then the database's others (§7.2's "hand shapes from similar grasp
+        classes": where a §4.2 slide left a jug, a box's two-handed side grasp held it), none of
+        `searched` (the grasp types already searched there), which gains what the search covers;
+        whether one fits comes out of the grasp search (a narrow box that would tip when slid
+        may still be graspable in place). The plan's whole rest of the budgets."""
         own, types = self._in_place_types(category)
-        searched = tried_in_place if current is pose else set()  # §4.2 slides moved the object: every grasp type is new there
         untried = [g for name, g in types.items() if name not in searched]
-        # the others are extras on this category's budget, which may end before they are reached:
-        # their own categories' attempts search them again with theirs
-        searched.update(own)
-        if untried and self._budget_left(started) > 0:
-            grasp = self._grasp(untried, current, started, share=False)  # the last search: the plan's whole rest
-            if grasp.success:
-                self.stats["grasped_in_place"] = True
-                if grasp.grasp_type not in own:
-                    self.stats["grasp_type_outside_category"] = True
-                try:
-                    return self._build(pose, current, performed, performed[-1][0].name if performed else None, grasp, category,
-                                       None, None, "pregrasp", seed, started)
-                except PlanningFailure as failure:
-                    failures.append(f"where it lies, grasp found, but {failure}")
-            else:
-                failures.append(f"where it lies: {grasp.reason}")
-        return None
+        if not untried or self._budget_left(started) <= 0:
+            return None
+        grasp = self._grasp(untried, current, started, share=False)
+        cut = (self.grasp_candidates_used >= self.caps.grasp_candidates or self.physics_checks_used >= self.caps.physics_checks
+               or self.stats.get("budget_cut", False))
+        # a search the budgets cut may not have reached the others (extras on this category's
+        # budget): their own categories' attempts search them again with theirs
+        searched.update(own if cut else (g.name for g in untried))
+        if not grasp.success:
+            failures.append(f"where it lies: {grasp.reason}")
+            return None
+        self.stats["grasped_in_place"] = True
+        if grasp.grasp_type not in own:
+            self.stats["grasp_type_outside_category"] = True
+        try:
+            return self._build(pose, current, performed, performed[-1][0].name if performed else None, grasp, category,
+                               None, None, "pregrasp", seed, started)
+        except PlanningFailure as failure:
+            failures.append(f"where it lies, grasp found, but {failure}")
+            return None
 
     def _in_place(self, pose: TablePose, seed: int, started: float) -> Plan:
         """The final grasp where the object lies, no slide: the classified category's grasp types,

@@ -148,6 +148,26 @@ def test_narrow_box_is_slid_by_an_adaptation_low_enough_not_to_tip_it():
     assert not plan.stats.get("grasped_in_place") and "category_fallback" not in plan.stats
 
 
+def test_when_its_own_templates_fail_the_object_is_grasped_where_it_lies_before_other_categories(monkeypatch):
+    """Beyond the paper: when the classified category's templates give no plan (here made to fail
+    at once), the grasp where the object lies at first is searched with every grasp type before
+    any other category's templates are tried: a stapler in front of the body is grasped there."""
+    attempts = []
+
+    def fails(self, category, pose, rng, seed, started, tried_in_place, failures):
+        attempts.append(category.name)
+        failures.append("made to fail")
+        return None
+
+    monkeypatch.setattr(Planner, "_with_category", fails)
+    planner = Planner(scene_for(load_library_object("stapler")), load_database())
+    plan = planner.plan(TablePose(0.405, 0.036, 0.26), "pregrasp", seed=0)
+    assert plan.success, plan.failure
+    assert attempts == ["light_box"] and plan.category == "light_box" and "category_fallback" not in plan.stats
+    assert not plan.slid and plan.stats["grasped_in_place"] and plan.final_pose == TablePose(0.405, 0.036, 0.26)
+    assert plan.stats["physics_checks"] >= 1
+
+
 def test_categories_are_ranked_by_the_fit_of_their_grasp_types_then_the_classifier():
     """The classified category first, then the others whose grasp types span the object, the best
     fitting share first, ties by the classifier's evidence through the database's assignment."""
