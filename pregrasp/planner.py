@@ -13,10 +13,12 @@ Pre-grasp strategy (Fig. 2):
 4. if no manipulation reaches F, perform the best partial one by Q_m (eq. 8) and restart from
    step 3 where the object then lies (§4.2); then the category's grasp types where it lies,
    and the database's others;
-5. beyond the paper (§7.2's remedy for a misclassified object): steps 2–4 with the other
+5. beyond the paper: every grasp type not searched there yet where the object lies at its start
+   (`_grasped_in_place`; step 4 searched where its slides left it);
+6. beyond the paper (§7.2's remedy for a misclassified object): steps 2–4 with the other
    categories' templates, those whose grasp types fit the object best first (`_categories`),
    each with its share of the plan's count budgets (`fallback_shares`);
-6. give up, saying what failed.
+7. give up, saying what failed.
 
 Direct strategy (§6.2): no context and no sliding — the twelve grasp types in a seeded random
 order, each with its own time cap, until one gives a stable, reachable, collision-free grasp.
