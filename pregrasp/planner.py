@@ -690,10 +690,8 @@ class Planner:
         goal = slide.target
         landings: list[tuple[float, SlidePlan, TablePose]] = []
         slide, ended_in, landed = self._played(start_pose, performed, adapted, slide, goal, bounds, seed)
-        if kinematic.success and _landed_in(bounds, ended_in, landed):
-            with self._checks_from(self._slid):
-                if self._approach_free(kinematic.hands, landed) and self._physics_check(kinematic.hands, landed) is None:
-                    return slide, landed, kinematic
+        if kinematic.success and _landed_in(bounds, ended_in, landed) and self._lifts_after_slides(kinematic.hands, landed):
+            return slide, landed, kinematic
         grasp = self._grasp_after(types, slide, goal, started)  # the slide has left the object upright
         if not grasp.success:
             return slide, goal, grasp
@@ -702,9 +700,7 @@ class Planner:
             if nearest is None or bounds.distance(landed.x, landed.y) < nearest[0]:
                 nearest = (bounds.distance(landed.x, landed.y), slide, landed)
             if _landed_in(bounds, ended_in, landed):
-                with self._checks_from(self._slid):
-                    lifts = self._approach_free(grasp.hands, landed) and self._physics_check(grasp.hands, landed) is None
-                if lifts:
+                if self._lifts_after_slides(grasp.hands, landed):
                     return slide, landed, grasp
                 landings.append((float(np.hypot(landed.x - goal.x, landed.y - goal.y)), slide, landed))
             if k == self.config.slide_corrections:
@@ -721,6 +717,12 @@ class Planner:
             raise PlanningFailure(f"in physics the slide leaves the object at ({landed.x:.3f}, {landed.y:.3f}), and there {found.reason}")
         _, slide, landed = nearest
         raise FellShort(f"in physics the slide leaves the object at ({landed.x:.3f}, {landed.y:.3f}), outside the final region", slide, landed)
+
+    def _lifts_after_slides(self, hands: Sequence[HandGrasp], landed: TablePose) -> bool:
+        """Whether the hands, from where the slides just played leave them (`_checks_from`), reach
+        their approach poses free (`_approach_free`) and lift the object at `landed` in physics."""
+        with self._checks_from(self._slid):
+            return self._approach_free(hands, landed) and self._physics_check(hands, landed) is None
 
     def _played(self, start_pose: TablePose, performed: Sequence[Performed], adapted: AdaptedPreshape, slide: SlidePlan,
                 goal: TablePose, bounds: RegionBounds, seed: int) -> tuple[SlidePlan, bool, TablePose]:

@@ -953,7 +953,8 @@ class GraspSearch:
         lead = template.hands[0]
         preferred = self.preferred
         prefers = preferred is not None and preferred.grasp_type == template.name and set(preferred.palms) == set(template.hands)
-        key = self._prefix_key(template, object_pose, preferred if prefers else None)
+        preferred_tries = preferred.tries(object_pose) if prefers else []
+        key = self._prefix_key(template, object_pose, preferred_tries)
         known = self._failed_prefixes.pop(key, None)
         prefix = known if known is not None else _FailedPrefix(0, {}, {})
         self._failed_prefixes[key] = prefix  # the most recently used last
@@ -978,7 +979,7 @@ class GraspSearch:
             return result
 
         if prefers:
-            for palms in preferred.tries(object_pose)[:limit]:
+            for palms in preferred_tries[:limit]:
                 tried += 1
                 self.query.set_configuration(home)
                 ended = self._ended(template, evaluate(palms), tried, started, object_pose)
@@ -1005,7 +1006,7 @@ class GraspSearch:
                     return ended
         return GraspResult(False, template.name, (), (), 0.0, tried, f"no stable grasp among {tried} candidates", time.perf_counter() - started)
 
-    def _prefix_key(self, template: GraspTemplate, object_pose: TablePose, preferred: PreferredGrasp | None) -> bytes:
+    def _prefix_key(self, template: GraspTemplate, object_pose: TablePose, preferred_tries: Sequence[Mapping[str, Pose]]) -> bytes:
         """What decides a search's candidates and their evaluation by kinematics: the template,
         the object's pose, the configuration, the extra IK seeds and the preferred palms tried
         first (the scene and robot are the search's own)."""
@@ -1014,10 +1015,9 @@ class GraspSearch:
             h.update(side.encode())
             for q in self.seeds[side]:
                 h.update(np.asarray(q, dtype=float).tobytes())
-        if preferred is not None:
-            for palms in preferred.tries(object_pose):
-                for side in sorted(palms):
-                    h.update(side.encode() + palms[side].pos.tobytes() + palms[side].rot.tobytes())
+        for palms in preferred_tries:
+            for side in sorted(palms):
+                h.update(side.encode() + palms[side].pos.tobytes() + palms[side].rot.tobytes())
         return h.digest()
 
     @staticmethod
