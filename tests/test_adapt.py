@@ -86,6 +86,32 @@ def test_new_starting_poses_move_the_hand_to_the_surface(db):
     assert not np.allclose(retried.hands[0].contact_pose.pos, rejected.hands[0].contact_pose.pos)
 
 
+def test_a_preshape_nowhere_placeable_is_tried_in_the_boxs_other_labelling(db):
+    """The jug (square 0.15 m footprint) far out at yaw -1.19: in its box's first labelling the
+    far-side finger pull puts the palm 0.84-0.88 m out from the right shoulder, where no
+    starting pose can be placed; with the box's x and y axes swapped (the frame turned 90°, the
+    same box) the far side is a face the arm reaches, and the pull adapts with pads touching."""
+    pose = TablePose(0.7329, -0.3696, -1.1923)
+    scene, adapter, _ = _adapt(db, "water_jug", "cylinder", TablePose(0.5, -0.3, 0.0))
+    by_name = {p.name: p for p in category_inputs(db, db.categories["cylinder"], scene, pose)}
+    preshape = by_name["canister_fingers_far_side"]
+    first = adapter._adapt_starting_poses(preshape, pose, {}, quarter_turned=False)
+    assert first == []
+    counts: dict[str, int] = {}
+    adapted = adapter.adapt_preshape(preshape, pose, counts)
+    assert counts["quarter_turned"] == 1 and counts["adapted"] >= 1
+    best = max(adapted, key=lambda a: a.score.total)
+    assert best.score.total >= db.rating.qp_threshold and best.n_contacts >= 3
+    # the turned labelling's far side faces +90° from the first one's: the palm sits across the
+    # object's other axis (object frame y of the first labelling is x of the turned one)
+    turned = adapter.poses_of(preshape.hands[0], pose, quarter_turned=True)
+    assert any(np.allclose(best.hands[0].nominal_pose.pos, p.nominal.pos) for p in turned)
+    # a preshape placeable in the first labelling is not tried in the other
+    counts = {}
+    adapter.adapt_preshape(by_name["pot_rim_fingertips"], pose, counts)
+    assert "quarter_turned" not in counts
+
+
 def test_scene_anchors_read_off_the_robot():
     anchors = scene_anchors(scene_for(load_library_object("cd")))
     assert anchors.table_near_edge_x == pytest.approx(0.30)

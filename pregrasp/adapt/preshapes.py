@@ -10,7 +10,12 @@ For each preshape of the category and each of its 27 starting poses:
    object's surface (`pregrasp.adapt.fingers`);
 3. rate the adaptation with Q_p (eq. 7);
 
-and return the adaptations above the threshold, best first. When none is above it, new starting
+and return the adaptations above the threshold, best first. When none of a preshape's starting
+poses can be placed (step 1), they are made again in the other labelling of the bounding box's
+horizontal axes: the object frame turned by 90° about z with the x and y extents swapped is the
+same box, and the box alone does not say which of its axes the template's x and y mean (for a
+square or round footprint, nothing does; a far-side pull is then tried on the faces the arm can
+reach). When none is above the threshold, new starting
 poses are made (Fig. 4 right, "2c"): with the template configuration c, the hand is moved toward
 the closest surface points of its fingertips (the mean displacement of the pads that are not yet
 touching, a least-squares translation) and the fingers are adapted again.
@@ -208,17 +213,34 @@ class PreshapeAdapter:
         return AdaptedPreshape(name=preshape.name, hands=tuple(hands), score=score, constraints_ok=ok, new_start=new_start)
 
     # ---------------------------------------------------------------------------------------
-    def poses_of(self, hand: HandInput, object_pose: TablePose) -> list[StartingPose]:
+    def poses_of(self, hand: HandInput, object_pose: TablePose, quarter_turned: bool = False) -> list[StartingPose]:
+        """The starting poses of one hand; `quarter_turned`: in the box's other labelling, the
+        object frame turned by +90° about z with its x and y extents swapped (the same box)."""
         obj = self.scene.object
         centre_z = self.scene.table.top_z + float(obj.extents[2]) / 2
-        return starting_poses(hand.template, obj.extents, object_pose, centre_z, self.query.shoulder_position(hand.side),
+        dims, frame_pose = obj.extents, object_pose
+        if quarter_turned:
+            dims = (obj.extents[1], obj.extents[0], obj.extents[2])
+            frame_pose = TablePose(object_pose.x, object_pose.y, object_pose.yaw + np.pi / 2)
+        return starting_poses(hand.template, dims, frame_pose, centre_z, self.query.shoulder_position(hand.side),
                               reach_in=self.config.reach_in, clearance=self.config.clearance)
 
     def adapt_preshape(self, preshape: PreshapeInput, object_pose: TablePose, counts: dict[str, int]) -> list[AdaptedPreshape]:
-        """Steps 1–3 for every starting pose of one preshape (module docstring). The hands of a
-        two-handed preshape take their starting poses with the same retargeting modes together."""
+        """Steps 1–3 for every starting pose of one preshape (module docstring), in the box's
+        other labelling when none of them could be placed."""
+        counts_before = counts.get("adapted", 0)
+        results = self._adapt_starting_poses(preshape, object_pose, counts, quarter_turned=False)
+        if counts.get("adapted", 0) == counts_before:
+            counts["quarter_turned"] = counts.get("quarter_turned", 0) + 1
+            results = self._adapt_starting_poses(preshape, object_pose, counts, quarter_turned=True)
+        return results
+
+    def _adapt_starting_poses(self, preshape: PreshapeInput, object_pose: TablePose, counts: dict[str, int],
+                              quarter_turned: bool) -> list[AdaptedPreshape]:
+        """Steps 1–3 in one labelling of the box. The hands of a two-handed preshape take their
+        starting poses with the same retargeting modes together."""
         self.query.set_configuration(self.scene.home_configuration(), object_pose)
-        per_hand = [self.poses_of(hand, object_pose) for hand in preshape.hands]
+        per_hand = [self.poses_of(hand, object_pose, quarter_turned) for hand in preshape.hands]
         seen: list[np.ndarray] = []
         results: list[AdaptedPreshape] = []
         self._seeds = {hand.side: self._ik[hand.side].home for hand in preshape.hands}
