@@ -39,7 +39,6 @@ from __future__ import annotations
 
 import contextlib
 import copy
-import itertools
 import math
 import time
 from collections.abc import Mapping, Sequence
@@ -1276,9 +1275,7 @@ class _TrajectoryBuilder:
 
     def _retreat(self, sides: Sequence[str], names: Sequence[str], object_pose: TablePose) -> None:
         """Each palm straight up by `retreat`, or by half of it where the arm cannot go that high
-        collision-free (a hand close to the body: raising it folds the elbow onto the shoulder);
-        failing both, the same distances up and away from the shoulder at 45° (the elbow
-        unfolds as the hand rises)."""
+        collision-free (a hand close to the body: raising it folds the elbow onto the shoulder)."""
         goal = {}
         self._sync_query(object_pose)
         for side in sides:
@@ -1288,11 +1285,8 @@ class _TrajectoryBuilder:
                 return not self.query.in_collision()
 
             seed = self._vector(self.robot.ik_joints(side))
-            outward = palm.pos[:2] - self.query.shoulder_position(side)[:2]
-            outward = outward / max(float(np.linalg.norm(outward)), 1e-9)
-            up, away = np.array([0.0, 0.0, 1.0]), np.array([outward[0], outward[1], 1.0]) / np.sqrt(2.0)
-            for direction, height in itertools.product((up, away), (self.p.config.retreat, self.p.config.retreat / 2)):
-                result = arm_ik(self.robot, side).solve(Pose(palm.pos + height * direction, palm.rot), seed=seed, accept=free)
+            for height in (self.p.config.retreat, self.p.config.retreat / 2):
+                result = arm_ik(self.robot, side).solve(Pose(palm.pos + np.array([0.0, 0.0, height]), palm.rot), seed=seed, accept=free)
                 if result.success:
                     break
             if not result.success:
