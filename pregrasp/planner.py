@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import contextlib
 import copy
+import itertools
 import math
 import time
 from collections.abc import Mapping, Sequence
@@ -466,6 +467,11 @@ class Planner:
                                                              ManipulationWeights(*self.db.rating.beta))
                                     if best_partial is None or q_m > best_partial[0]:
                                         best_partial = (q_m, failure.slide, adapted)
+                                    # its slide and the corrections aimed past it all ended outside F:
+                                    # another pose in the same F needs as far a slide, and the pads lose
+                                    # the object on the way (a ruler's spread-fingertip drag landed 10-13 cm
+                                    # short toward two targets, four of a plan's six slides in physics)
+                                    break
                                 continue
                         failures.append(f"{adapted.name}/{manipulation.name}: slid, but {grasp.reason}")
                         # a slide that reached F is the best manipulation by Q_m (d = 0, no violation):
@@ -1275,7 +1281,9 @@ class _TrajectoryBuilder:
 
     def _retreat(self, sides: Sequence[str], names: Sequence[str], object_pose: TablePose) -> None:
         """Each palm straight up by `retreat`, or by half of it where the arm cannot go that high
-        collision-free (a hand close to the body: raising it folds the elbow onto the shoulder)."""
+        collision-free (a hand close to the body: raising it folds the elbow onto the shoulder);
+        failing both, the same distances up and away from the shoulder at 45° (the elbow
+        unfolds as the hand rises)."""
         goal = {}
         self._sync_query(object_pose)
         for side in sides:
@@ -1285,8 +1293,11 @@ class _TrajectoryBuilder:
                 return not self.query.in_collision()
 
             seed = self._vector(self.robot.ik_joints(side))
-            for height in (self.p.config.retreat, self.p.config.retreat / 2):
-                result = arm_ik(self.robot, side).solve(Pose(palm.pos + np.array([0.0, 0.0, height]), palm.rot), seed=seed, accept=free)
+            outward = palm.pos[:2] - self.query.shoulder_position(side)[:2]
+            outward = outward / max(float(np.linalg.norm(outward)), 1e-9)
+            up, away = np.array([0.0, 0.0, 1.0]), np.array([outward[0], outward[1], 1.0]) / np.sqrt(2.0)
+            for direction, height in itertools.product((up, away), (self.p.config.retreat, self.p.config.retreat / 2)):
+                result = arm_ik(self.robot, side).solve(Pose(palm.pos + height * direction, palm.rot), seed=seed, accept=free)
                 if result.success:
                     break
             if not result.success:

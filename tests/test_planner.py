@@ -429,3 +429,51 @@ def test_a_slide_that_falls_short_at_cruise_speed_is_played_again_slowly(monkeyp
     else:
         assert played == [(False, False), (True, True)] * cruise
         assert duration >= 0.99 * length / planner.config.slide_slow_speed
+
+
+# The right arm and hand after the ruler's drag to the table edge at Table 2 pose 6 (captured from
+# the plan, fingers opened): the palm at (0.188, -0.400, 0.803), 0.19 m in front of the torso.
+RULER_SLID_ARM = (1.06609, -0.70513, -2.40345, -2.92996, 2.4215, 0.70182, 0.96195)
+RULER_SLID_HAND = {
+    "WRJ1": -0.08993, "WRJ0": -0.52897, "THJ4": 0.59077, "THJ3": 0.92073, "THJ2": -0.01664, "THJ1": 0.00141,
+    "FFJ2": 0.50313, "FFJ1": 0.30187, "FFJ0": 0.61703, "MFJ2": 0.62844, "MFJ1": 0.37706, "MFJ0": 0.69777,
+    "RFJ2": 0.50313, "RFJ1": 0.30187, "RFJ0": 0.61703, "LFJ2": 0.45625, "LFJ1": 0.2933, "LFJ0": 0.6267,
+}
+
+
+def test_a_hand_that_cannot_rise_straight_up_after_a_slide_retreats_up_and_away():
+    """After the ruler's drag to the edge the palm cannot rise 6 or 3 cm straight up free of
+    collisions; the retreat raises it 6 cm up and away from the shoulder at 45° instead (4.2 cm
+    up, 4.2 cm out), collision-free (before: the slide failed, and the ruler had no plan)."""
+    import pregrasp.planner as planner_module
+    from pregrasp.world.kinematics import Pose, arm_ik
+
+    planner = Planner(scene_for(load_library_object("ruler_15cm")), load_database())
+    robot = planner.robot
+    builder = planner_module._TrajectoryBuilder(planner, 0)
+    builder.state.update(zip(robot.arm_joints("right"), RULER_SLID_ARM))
+    builder.state.update({robot.hand_joint("right", k): v for k, v in RULER_SLID_HAND.items()})
+    ruler = TablePose(0.31598, -0.40851, -1.9505)
+    builder._sync_query(ruler)
+    palm = planner.query.palm_pose("right")
+    assert palm.pos == pytest.approx([0.188, -0.400, 0.803], abs=2e-3)
+    seed = builder._vector(robot.ik_joints("right"))
+
+    def free(q):
+        planner.query.set_arm("right", q)
+        return not planner.query.in_collision()
+
+    for height in (0.06, 0.03):  # straight up: refused
+        up = Pose(palm.pos + np.array([0.0, 0.0, height]), palm.rot)
+        assert not arm_ik(robot, "right").solve(up, seed=seed, accept=free).success
+        builder._sync_query(ruler)
+    names = builder._joints(["right"])
+    builder._retreat(["right"], names, ruler)
+    assert builder.phases[-1].name == "retreat"
+    builder._sync_query(ruler)
+    moved = planner.query.palm_pose("right").pos - palm.pos
+    shoulder = planner.query.shoulder_position("right")
+    outward = (palm.pos[:2] - shoulder[:2]) / np.linalg.norm(palm.pos[:2] - shoulder[:2])
+    assert moved[2] == pytest.approx(0.06 / np.sqrt(2), abs=1e-3)
+    assert moved[:2] @ outward == pytest.approx(0.06 / np.sqrt(2), abs=1e-3)
+    assert not planner.query.in_collision()
