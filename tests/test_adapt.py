@@ -92,7 +92,8 @@ def test_a_preshape_nowhere_placeable_is_tried_in_the_boxs_other_labelling(db):
     starting pose can be placed; with the box's x and y axes swapped (the frame turned 90°, the
     same box) the far side is a face the arm reaches, and the pull adapts with pads touching."""
     pose = TablePose(0.7329, -0.3696, -1.1923)
-    scene, adapter, _ = _adapt(db, "water_jug", "cylinder", TablePose(0.5, -0.3, 0.0))
+    scene = scene_for(load_library_object("water_jug"))
+    adapter = PreshapeAdapter(scene, adaptation_config(db))
     by_name = {p.name: p for p in category_inputs(db, db.categories["cylinder"], scene, pose)}
     preshape = by_name["canister_fingers_far_side"]
     first = adapter._adapt_starting_poses(preshape, pose, {}, quarter_turned=False)
