@@ -7,10 +7,11 @@ import json
 
 import numpy as np
 import pytest
+import trimesh
 from PIL import Image
 
 from pregrasp.adapt.database import adaptation_config, category_inputs, scene_anchors
-from pregrasp.adapt.preshapes import PreshapeAdapter, adapt_preshapes
+from pregrasp.adapt.preshapes import PreshapeAdapter, adapt_preshapes, turned_box
 from pregrasp.cli import main
 from pregrasp.knowledge.loader import load_database
 from pregrasp.world.objects import load_library_object
@@ -96,21 +97,60 @@ def test_a_preshape_nowhere_placeable_is_tried_in_the_boxs_other_labelling(db):
     adapter = PreshapeAdapter(scene, adaptation_config(db))
     by_name = {p.name: p for p in category_inputs(db, db.categories["cylinder"], scene, pose)}
     preshape = by_name["canister_fingers_far_side"]
-    first = adapter._adapt_starting_poses(preshape, pose, {}, quarter_turned=False)
+    first = adapter._adapt_starting_poses(preshape, pose, {}, turn=0.0)
     assert first == []
     counts: dict[str, int] = {}
     adapted = adapter.adapt_preshape(preshape, pose, counts)
-    assert counts["quarter_turned"] == 1 and counts["adapted"] >= 1
+    assert counts["frame_turns"] == 1 and counts["adapted"] >= 1
     best = max(adapted, key=lambda a: a.score.total)
     assert best.score.total >= db.rating.qp_threshold and best.n_contacts >= 3
     # the turned labelling's far side faces +90° from the first one's: the palm sits across the
     # object's other axis (object frame y of the first labelling is x of the turned one)
-    turned = adapter.poses_of(preshape.hands[0], pose, quarter_turned=True)
+    turned = adapter.poses_of(preshape.hands[0], pose, turn=np.pi / 2)
     assert any(np.allclose(best.hands[0].nominal_pose.pos, p.nominal.pos) for p in turned)
     # a preshape placeable in the first labelling is not tried in the other
     counts = {}
     adapter.adapt_preshape(by_name["pot_rim_fingertips"], pose, counts)
-    assert "quarter_turned" not in counts
+    assert "frame_turns" not in counts
+
+
+def test_a_far_side_pull_out_of_reach_in_both_labellings_hooks_the_objects_diagonal(db):
+    """The jug at Table 2's pose 0, 0.80 m out to the right of the right shoulder: its far faces
+    in either labelling lie beyond the arm's reach (no far-side pull placeable), and so does the
+    far corner of the frame turned 45° (its box 0.196 m across); turned 135°, the template's far
+    side is the jug's outer side, which the arm reaches over from above: the fingers hook it
+    there (pads touching, Q_p above the threshold), to pull it toward the body."""
+    pose = TablePose(0.6822, -0.6763, -2.8841)
+    scene = scene_for(load_library_object("water_jug"))
+    adapter = PreshapeAdapter(scene, adaptation_config(db))
+    preshape = {p.name: p for p in category_inputs(db, db.categories["cylinder"], scene, pose)}["canister_fingers_far_side"]
+    for turn in (0.0, np.pi / 2):
+        assert adapter._adapt_starting_poses(preshape, pose, {}, turn=turn) == []
+    counts: dict[str, int] = {}
+    adapted = adapter.adapt_preshape(preshape, pose, counts)
+    assert counts["frame_turns"] == 3  # placed at the last turn, 135°
+    best = max(adapted, key=lambda a: a.score.total)
+    assert best.score.total >= db.rating.qp_threshold and best.n_contacts >= 3
+    # every pad on the jug's outer half (right of its centre, away from the body), 4-8 cm out
+    pads = np.array([c.object_point for c in best.hands[0].contacts if c.in_contact])
+    assert np.all(pads[:, 1] < pose.y - 0.04)
+
+
+def test_turned_box_of_a_rectangle():
+    """A 0.2 x 0.1 x 0.05 box: turned 90° the same box with x and y swapped; turned 45° a square
+    of side (0.2 + 0.1)/√2; an object whose mesh is off its frame's origin keeps its box centre."""
+    box = trimesh.creation.box((0.2, 0.1, 0.05))
+    pose = TablePose(0.5, -0.2, 0.3)
+    dims, centre = turned_box(box.vertices, pose, 0.0)
+    assert dims == pytest.approx((0.2, 0.1, 0.05)) and centre == pose
+    dims, centre = turned_box(box.vertices, pose, np.pi / 2)
+    assert dims == pytest.approx((0.1, 0.2, 0.05))
+    assert (centre.x, centre.y, centre.yaw) == pytest.approx((0.5, -0.2, 0.3 + np.pi / 2))
+    dims, _ = turned_box(box.vertices, pose, np.pi / 4)
+    assert dims == pytest.approx((0.3 / np.sqrt(2), 0.3 / np.sqrt(2), 0.05))
+    shifted = box.vertices + [0.1, 0.0, 0.0]  # the box's centre at x = 0.1 in the object frame
+    _, centre = turned_box(shifted, TablePose(0.0, 0.0, np.pi / 2), np.pi / 4)  # object x axis along world y
+    assert (centre.x, centre.y) == pytest.approx((0.0, 0.1))
 
 
 def test_scene_anchors_read_off_the_robot():

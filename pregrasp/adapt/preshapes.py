@@ -11,11 +11,15 @@ For each preshape of the category and each of its 27 starting poses:
 3. rate the adaptation with Q_p (eq. 7);
 
 and return the adaptations above the threshold, best first. When none of a preshape's starting
-poses can be placed (step 1), they are made again in the other labelling of the bounding box's
-horizontal axes: the object frame turned by 90° about z with the x and y extents swapped is the
-same box, and the box alone does not say which of its axes the template's x and y mean (for a
-square or round footprint, nothing does; a far-side pull is then tried on the faces the arm can
-reach). When none is above the threshold, new starting
+poses can be placed (step 1), they are made again in a turned object frame (`FRAME_TURNS`): the
+template's x and y axes are retargeted to the object's bounding box in the frame turned by θ
+about z (its extents along the turned axes, `turned_box`). The object's box alone does not say
+which horizontal direction the template's x means: turned by 90° it is the same box with its x
+and y extents swapped (for a square or round footprint nothing prefers either); turned by 45°
+and 135° the template's sides fall on the object's diagonals, where a pull toward the body can
+hook the far side of an object too far out for the arm to reach its far face. The turns are
+tried in order until one places a starting pose.
+When none is above the threshold, new starting
 poses are made (Fig. 4 right, "2c"): with the template configuration c, the hand is moved toward
 the closest surface points of its fingertips (the mean displacement of the pads that are not yet
 touching, a least-squares translation) and the fingers are adapted again.
@@ -39,6 +43,27 @@ from pregrasp.world.kinematics import Pose, SceneQuery, arm_ik, finger_chains, s
 from pregrasp.world.scene import Scene, TablePose
 
 HAND_FRICTION = 1.0  # hand–object friction (the Shadow Hand model's geoms, DESIGN.md)
+FRAME_TURNS = (0.0, np.pi / 2, np.pi / 4, 3 * np.pi / 4)
+"""Turns (rad, about z) of the object frame the starting poses are retargeted in, tried in this
+order while none places (module docstring). A half turn more gives the same poses: the
+shoulder-aligned frame (§4.3) flips the axes toward the acting shoulder either way."""
+
+
+def turned_box(vertices: np.ndarray, object_pose: TablePose, turn: float) -> tuple[tuple[float, float, float], TablePose]:
+    """The bounding box of an object (its mesh `vertices` in the object frame) in the object frame
+    turned by `turn` about z: its extents (x', y', z) along the turned axes and the table pose of
+    its centre with yaw + `turn`. With turn 0 the object's own box; with π/2 the same box, x and y
+    extents swapped."""
+    c, s = np.round((np.cos(turn), np.sin(turn)), 12)  # a quarter turn exactly (cos π/2 = 0)
+    axes = np.array([[c, -s], [s, c]])  # columns: the turned x' and y' axes in the object frame
+    local = np.asarray(vertices, dtype=float)[:, :2] @ axes
+    low, high = local.min(axis=0), local.max(axis=0)
+    offset = axes @ ((low + high) / 2)  # the turned box's centre in the object frame
+    cy, sy = np.cos(object_pose.yaw), np.sin(object_pose.yaw)
+    centre = TablePose(object_pose.x + cy * offset[0] - sy * offset[1], object_pose.y + sy * offset[0] + cy * offset[1],
+                       object_pose.yaw + turn)
+    z_extent = float(np.ptp(np.asarray(vertices, dtype=float)[:, 2]))
+    return (float(high[0] - low[0]), float(high[1] - low[1]), z_extent), centre
 
 
 @dataclass(frozen=True)
@@ -213,34 +238,34 @@ class PreshapeAdapter:
         return AdaptedPreshape(name=preshape.name, hands=tuple(hands), score=score, constraints_ok=ok, new_start=new_start)
 
     # ---------------------------------------------------------------------------------------
-    def poses_of(self, hand: HandInput, object_pose: TablePose, quarter_turned: bool = False) -> list[StartingPose]:
-        """The starting poses of one hand; `quarter_turned`: in the box's other labelling, the
-        object frame turned by +90° about z with its x and y extents swapped (the same box)."""
+    def poses_of(self, hand: HandInput, object_pose: TablePose, turn: float = 0.0) -> list[StartingPose]:
+        """The starting poses of one hand, retargeted to the object's bounding box in its frame
+        turned by `turn` (rad) about z (`turned_box`; 0: the object frame itself)."""
         obj = self.scene.object
         centre_z = self.scene.table.top_z + float(obj.extents[2]) / 2
-        dims, frame_pose = obj.extents, object_pose
-        if quarter_turned:
-            dims = (obj.extents[1], obj.extents[0], obj.extents[2])
-            frame_pose = TablePose(object_pose.x, object_pose.y, object_pose.yaw + np.pi / 2)
+        dims, frame_pose = turned_box(np.asarray(obj.mesh.vertices, dtype=float), object_pose, turn)
         return starting_poses(hand.template, dims, frame_pose, centre_z, self.query.shoulder_position(hand.side),
                               reach_in=self.config.reach_in, clearance=self.config.clearance)
 
     def adapt_preshape(self, preshape: PreshapeInput, object_pose: TablePose, counts: dict[str, int]) -> list[AdaptedPreshape]:
-        """Steps 1–3 for every starting pose of one preshape (module docstring), in the box's
-        other labelling when none of them could be placed."""
+        """Steps 1–3 for every starting pose of one preshape (module docstring), in the next of
+        `FRAME_TURNS` while none of them could be placed (`counts["frame_turns"]`: turns made)."""
         counts_before = counts.get("adapted", 0)
-        results = self._adapt_starting_poses(preshape, object_pose, counts, quarter_turned=False)
-        if counts.get("adapted", 0) == counts_before:
-            counts["quarter_turned"] = counts.get("quarter_turned", 0) + 1
-            results = self._adapt_starting_poses(preshape, object_pose, counts, quarter_turned=True)
+        results: list[AdaptedPreshape] = []
+        for k, turn in enumerate(FRAME_TURNS):
+            if k:
+                counts["frame_turns"] = counts.get("frame_turns", 0) + 1
+            results = self._adapt_starting_poses(preshape, object_pose, counts, turn)
+            if counts.get("adapted", 0) > counts_before:
+                break
         return results
 
     def _adapt_starting_poses(self, preshape: PreshapeInput, object_pose: TablePose, counts: dict[str, int],
-                              quarter_turned: bool) -> list[AdaptedPreshape]:
-        """Steps 1–3 in one labelling of the box. The hands of a two-handed preshape take their
-        starting poses with the same retargeting modes together."""
+                              turn: float) -> list[AdaptedPreshape]:
+        """Steps 1–3 with the object frame turned by `turn` (`poses_of`). The hands of a
+        two-handed preshape take their starting poses with the same retargeting modes together."""
         self.query.set_configuration(self.scene.home_configuration(), object_pose)
-        per_hand = [self.poses_of(hand, object_pose, quarter_turned) for hand in preshape.hands]
+        per_hand = [self.poses_of(hand, object_pose, turn) for hand in preshape.hands]
         seen: list[np.ndarray] = []
         results: list[AdaptedPreshape] = []
         self._seeds = {hand.side: self._ik[hand.side].home for hand in preshape.hands}
