@@ -16,9 +16,10 @@ template's x and y axes are retargeted to the object's bounding box in the frame
 about z (its extents along the turned axes, `turned_box`). The object's box alone does not say
 which horizontal direction the template's x means: turned by 90° it is the same box with its x
 and y extents swapped (for a square or round footprint nothing prefers either); turned by 45°
-and 135° the template's sides fall on the object's diagonals, where a pull toward the body can
-hook the far side of an object too far out for the arm to reach its far face. The turns are
-tried in order until one places a starting pose.
+and 135° the template's sides fall on the object's diagonals, which the arm may reach where it
+reaches none of the faces of either labelling (a jug far right of the body: its outer side,
+pushed toward the body centre in the 135° frame). The turns are tried in order until one places
+a starting pose.
 When none is above the threshold, new starting
 poses are made (Fig. 4 right, "2c"): with the template configuration c, the hand is moved toward
 the closest surface points of its fingertips (the mean displacement of the pads that are not yet
