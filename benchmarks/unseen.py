@@ -2,16 +2,16 @@
 
     .venv/bin/python benchmarks/unseen.py [--objects 10] [--poses 2] [--seed 0] [--json]
 
-Draws `--objects` shapes from five families — thin plates and discs (cards, phones, coasters),
-light and heavy boxes, standing cylinders — with seeded sizes and masses (`FAMILIES`), writes
-each as an STL and loads it the way a user's mesh is loaded (`load_mesh_object`: recentred,
+Draws `--objects` shapes from five families in turn — thin plates and discs (cards, coasters),
+boxes (4-16 cm sides, 100-500 kg/m³), large boxes (15-32 cm, 0.8-3 kg), standing cylinders —
+with seeded sizes and masses (`FAMILIES`), writes each as an STL and loads it the way a user's mesh is loaded (`load_mesh_object`: recentred,
 decomposed into convex parts), samples `--poses` reachable §6.1 poses (`sample_poses`), plans
 with the pre-grasp planner, and executes each plan closed loop in MuJoCo and judges it, as
 `pregrasp bench` does. Prints one line per trial (family, size, mass, the category the
 classifier gave, plan, verdict, planning time, the first failure reason) and the totals per
 family. None of these objects is one the planner or its templates were developed on: the
 numbers say how it does on what it has not seen. Slow (a plan and an execution per trial):
-10 objects x 2 poses take ~6 minutes on 2 cores.
+10 objects x 2 poses took 18 minutes beside a 2-worker bench.
 """
 
 from __future__ import annotations
@@ -57,14 +57,14 @@ def _disc(rng: np.random.Generator) -> Shape:
             f"disc r {r * 1e3:.0f} x {z * 1e3:.1f} mm")
 
 
-def _light_box(rng: np.random.Generator) -> Shape:
+def _box(rng: np.random.Generator) -> Shape:
     x, y, z = sorted(rng.uniform(0.04, 0.16, 3), reverse=True)
     return trimesh.creation.box((x, y, z)), x * y * z * rng.uniform(100, 500), f"box {x * 1e3:.0f}x{y * 1e3:.0f}x{z * 1e3:.0f} mm"
 
 
-def _heavy_box(rng: np.random.Generator) -> Shape:
+def _large_box(rng: np.random.Generator) -> Shape:
     x, y, z = rng.uniform(0.15, 0.32), rng.uniform(0.10, 0.25), rng.uniform(0.04, 0.12)
-    return trimesh.creation.box((x, y, z)), rng.uniform(0.8, 3.0), f"heavy box {x * 1e3:.0f}x{y * 1e3:.0f}x{z * 1e3:.0f} mm"
+    return trimesh.creation.box((x, y, z)), rng.uniform(0.8, 3.0), f"large box {x * 1e3:.0f}x{y * 1e3:.0f}x{z * 1e3:.0f} mm"
 
 
 def _cylinder(rng: np.random.Generator) -> Shape:
@@ -74,7 +74,7 @@ def _cylinder(rng: np.random.Generator) -> Shape:
 
 
 FAMILIES: dict[str, Callable[[np.random.Generator], Shape]] = {
-    "plate": _plate, "disc": _disc, "light box": _light_box, "heavy box": _heavy_box, "cylinder": _cylinder,
+    "plate": _plate, "disc": _disc, "box": _box, "large box": _large_box, "cylinder": _cylinder,
 }
 """Shape families (sizes in m, densities in kg/m³ of plastic, cardboard, wood): drawn in turn."""
 

@@ -7,13 +7,14 @@ import math
 
 import numpy as np
 import pytest
+import trimesh
 
 from pregrasp.grasp.contacts import GRAVITY, GraspContact, carries_weight
 from pregrasp.grasp.search import GraspSearch, _exit_shifts, _part_planes, template_from_grasp_type
 from pregrasp.knowledge.loader import load_database
 from pregrasp.planner import Planner, PlannerConfig, _TrajectoryBuilder
 from pregrasp.world.kinematics import SceneQuery
-from pregrasp.world.objects import load_library_object
+from pregrasp.world.objects import load_library_object, load_mesh_object
 from pregrasp.world.scene import TablePose, scene_for, yaw_rotation
 
 # a 24 x 17.5 x 6 cm, 1.5 kg book in front of the body, turned by 0.27 rad, and straight
@@ -44,17 +45,22 @@ def test_squeezing_palms_lie_flat_on_the_faces_of_a_turned_low_box_clear_of_the_
     parts = _part_planes(scene.object.convex_parts, rot, centre)
     opened, closed = search._open_hand("right", template)
     shells = [search._hand_shell("right", opened), search._hand_shell("right", closed)]
+    palm_first = []
     for palm in palms:
         assert np.allclose(-palm.rot[:, 1], -face, atol=1e-9)  # the palm faces the face, untilted
         lowest = min(float(np.min(s.world_points(palm)[:, 2] - s.radii)) for s in shells)
         assert lowest == pytest.approx(scene.table.top_z + search.config.table_clearance, abs=1e-6)  # 6 cm: raised to clear the table
-        # the open hand is `palm_gap` from the book, the palm's contact face on the book's side
+        # the open hand is `palm_gap` from the book
         shift = _exit_shifts(parts, shells[0].world_points(palm)[None], shells[0].radii, -face)[0]
         assert shift == pytest.approx(-search.config.palm_gap, abs=1e-9)
-        contact = palm.pos + palm.rot @ search.palm_contact("right")
-        assert float(np.dot(contact - centre, face)) == pytest.approx(0.0875 + search.config.palm_gap, abs=1e-6)
         face_points = search.palm_face("right") @ palm.rot.T + palm.pos
         assert face_points[:, 2].min() <= scene.table.top_z + 0.03  # the palm covers the lower half of the side
+        # the palm's contact face on the book's side, or (the wrist or thenar touching first) behind it
+        contact = float(np.dot(palm.pos + palm.rot @ search.palm_contact("right") - centre, face))
+        assert contact >= 0.0875 + search.config.palm_gap - 1e-6
+        palm_first.append(contact == pytest.approx(0.0875 + search.config.palm_gap, abs=1e-6))
+    # the palm-first placements first, then the others
+    assert palm_first[0] and palm_first == sorted(palm_first, reverse=True)
     # the left palm mirrors the right one through the book's own mid-plane: on its left face
     left = search._mirror_palm(palms[0], BOOK_TURNED, face)
     contact = left.pos + left.rot @ search.palm_contact("left")
@@ -211,3 +217,34 @@ def test_a_two_handed_search_with_no_palm_pose_for_one_hand_fails_without_error(
     search.query.set_configuration(scene.home_configuration(), BOOK_STRAIGHT)
     result = search.search(template, BOOK_STRAIGHT)
     assert not result.success and result.candidates == 0 and result.reason.startswith("no stable grasp")
+
+
+def test_palms_squeeze_a_box_whose_sides_are_larger_than_the_hand(db, tmp_path):
+    """A 16 x 15.8 x 8.6 cm, 0.81 kg box (a user's mesh) in front of the body: no placement of a
+    palm on its sides clears the wrist and the thenar, which stand 1.4-1.6 cm proud of the palm's
+    face, so no palm touches first. Such placements are kept (the open hand `palm_gap` from the
+    side, the palm's face behind it) and the two palms squeeze the box stably."""
+    path = tmp_path / "box.stl"
+    trimesh.creation.box((0.16, 0.158, 0.086)).export(path)
+    scene = scene_for(load_mesh_object(path, 0.81, name="box"))
+    pose = TablePose(0.5, 0.0, 0.3)
+    planner = Planner(scene, db, PlannerConfig(physics_check=False))
+    template = template_from_grasp_type(db.grasp_types["two_handed_side_grasp"])
+    planner.query.set_configuration(planner.home, pose)
+    palms = planner.grasps.candidates("right", template, pose, 1)
+    assert palms
+    rot = yaw_rotation(pose.yaw)
+    centre = np.array([pose.x, pose.y, scene.table.top_z + 0.043])
+    parts = _part_planes(scene.object.convex_parts, rot, centre)
+    opened, _ = planner.grasps._open_hand("right", template)
+    shell = planner.grasps._hand_shell("right", opened)
+    for palm in palms:
+        normal = -palm.rot[:, 1]  # the palm normal, into the side
+        assert _exit_shifts(parts, shell.world_points(palm)[None], shell.radii, normal)[0] == pytest.approx(
+            -planner.grasps.config.palm_gap, abs=1e-9)
+        face = planner.grasps.palm_face("right") @ palm.rot.T + palm.pos
+        assert _exit_shifts(parts, face[None], np.zeros(len(face)), normal)[0] < -planner.grasps.config.palm_gap - 0.005
+    planner.query.set_configuration(planner.home, pose)
+    grasp = planner.grasps.search(template, pose)
+    assert grasp.success, grasp.reason
+    assert grasp.epsilon > 0 and {c.side for c in grasp.contacts} == {"right", "left"}

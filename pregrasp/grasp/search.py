@@ -210,6 +210,7 @@ ARMS_CANNOT_LIFT = "cannot lift (IK)"  # a validation's verdict on the arm poses
 CHECKS_USED_UP = "physics check budget used up"  # a validation that can check no more grasps: the search ends (`GraspSearch.search`)
 KEPT_FAILURE_PREFIXES = 64  # searches whose kinematic failures a search keeps (`GraspSearch._FailedPrefix`)
 KEPT_CANDIDATE_LISTS = 64  # candidate lists a search keeps (`GraspSearch._kept_candidates`): the poses of a plan and the next
+PROUD_SQUEEZE_RANK = 100.0  # added to the rank of a squeezing palm whose wrist or thenar touches first (`_squeeze_palms`): after all others
 
 
 def _distinct(poses: Sequence[Pose]) -> list[Pose]:
@@ -597,9 +598,10 @@ class GraspSearch:
                                     poses.append((-natural + 0.01 * abs(o2) - cfg.edge_depth_weight * share, Pose(palm, palm_rot)))
                         continue
                     if squeezing:
-                        poses += [(-natural + 0.01 * (abs(o1) + abs(o2)), Pose(palm, palm_rot))
-                                  for (o1, o2), palm in self._squeeze_palms(side, parts, centre, com, n, e1, e2, span1, span2, offsets,
-                                                                            palm_rot, (hand_points, hand_radii), shells[0], top, ext[2])]
+                        poses += [(-natural + 0.01 * (abs(o1) + abs(o2)) + (0.0 if palm_first else PROUD_SQUEEZE_RANK), Pose(palm, palm_rot))
+                                  for (o1, o2), palm, palm_first in self._squeeze_palms(side, parts, centre, com, n, e1, e2, span1, span2,
+                                                                                        offsets, palm_rot, (hand_points, hand_radii),
+                                                                                        shells[0], top, ext[2])]
                         continue
                     # a power grasp holds the object's middle under the palm; other grasps close
                     # at fractions of its depth, `inward` of the object's own chord along n at each
@@ -662,9 +664,13 @@ class GraspSearch:
         flush with the other (a palm flush with the end nearer the wrist keeps the wrist, thicker
         than the palm, beyond the object); raised until the hand (`hand`: open and closed, palm
         frame) clears the table, where the palm must still cover the side's lower half; then moved
-        along n until the open hand touches the object, `palm_gap` short of it. The palm must be
-        what touches: fingers curled toward the object or a wrist beside it would hold it off.
-        [((o1, o2), palm position)]."""
+        along n until the open hand touches the object, `palm_gap` short of it. The palm should be
+        what touches (`palm_first`): fingers curled toward the object or a wrist beside it hold it
+        off. On a side larger than the hand no placement clears the wrist and the thenar
+        capsules (the Shadow Hand's stand 1.4-1.6 cm proud of the palm's face: a 16 x 9 cm side
+        had no palm-first placement), and those touch first and take the squeeze: such
+        placements are kept too, ranked after every palm-first one (`PROUD_SQUEEZE_RANK`).
+        [((o1, o2), palm position, palm_first)]."""
         cfg = self.config
         reference = palm_rot @ self.palm_contact(side)
         face = self.palm_face(side) @ palm_rot.T  # about the palm origin, world axes
@@ -679,8 +685,9 @@ class GraspSearch:
         r = -palm_rot[:, 1]  # the palm normal, into the object
         touch = _exit_shifts(parts, palms[:, None, :] + (opened.points @ palm_rot.T)[None], opened.radii, r)
         palm_touch = _exit_shifts(parts, palms[:, None, :] + face[None], np.zeros(len(face)), r)
-        keep = covers & np.isfinite(palm_touch) & (touch <= palm_touch + cfg.contact_tolerance)
-        return [(key, palm - (t + cfg.palm_gap) * r) for key, palm, t, ok in zip(keys, palms, touch, keep) if ok]
+        palm_first = touch <= palm_touch + cfg.contact_tolerance
+        keep = covers & np.isfinite(palm_touch) & np.isfinite(touch)
+        return [(key, palm - (t + cfg.palm_gap) * r, bool(first)) for key, palm, t, first, ok in zip(keys, palms, touch, palm_first, keep) if ok]
 
     def _table_rise(self, palms: np.ndarray, points: np.ndarray, radii: np.ndarray) -> np.ndarray:
         """How far hands at `palms` (m, 3) must rise so that every ball of their shell (`points`
