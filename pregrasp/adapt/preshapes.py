@@ -57,14 +57,14 @@ def turned_box(vertices: np.ndarray, object_pose: TablePose, turn: float) -> tup
     extents swapped."""
     c, s = np.round((np.cos(turn), np.sin(turn)), 12)  # a quarter turn exactly (cos π/2 = 0)
     axes = np.array([[c, -s], [s, c]])  # columns: the turned x' and y' axes in the object frame
-    local = np.asarray(vertices, dtype=float)[:, :2] @ axes
+    vertices = np.asarray(vertices, dtype=float)
+    local = vertices[:, :2] @ axes
     low, high = local.min(axis=0), local.max(axis=0)
     offset = axes @ ((low + high) / 2)  # the turned box's centre in the object frame
     cy, sy = np.cos(object_pose.yaw), np.sin(object_pose.yaw)
     centre = TablePose(object_pose.x + cy * offset[0] - sy * offset[1], object_pose.y + sy * offset[0] + cy * offset[1],
                        object_pose.yaw + turn)
-    z_extent = float(np.ptp(np.asarray(vertices, dtype=float)[:, 2]))
-    return (float(high[0] - low[0]), float(high[1] - low[1]), z_extent), centre
+    return (float(high[0] - low[0]), float(high[1] - low[1]), float(np.ptp(vertices[:, 2]))), centre
 
 
 @dataclass(frozen=True)
@@ -174,6 +174,9 @@ class PreshapeAdapter:
         self._hand_geoms = {side: self.query.hand_geoms(side) for side in self.robot.sides}
         self._finger_geoms = {side: frozenset(g for c in self._chains[side] for g in c.geoms) for side in self.robot.sides}
         self._seeds: dict[str, np.ndarray] = {}
+        # the object's convex hull vertices: the same bounding box in any turned frame as the whole
+        # mesh (a linear function's extremes lie on the hull), read once instead of per starting pose
+        self._hull = np.asarray(scene.object.mesh.convex_hull.vertices, dtype=float) if scene.object is not None else None
 
     # ---------------------------------------------------------------------------------------
     def hand_template(self, hand: HandInput) -> dict[str, float]:
@@ -244,7 +247,7 @@ class PreshapeAdapter:
         turned by `turn` (rad) about z (`turned_box`; 0: the object frame itself)."""
         obj = self.scene.object
         centre_z = self.scene.table.top_z + float(obj.extents[2]) / 2
-        dims, frame_pose = turned_box(np.asarray(obj.mesh.vertices, dtype=float), object_pose, turn)
+        dims, frame_pose = turned_box(self._hull, object_pose, turn)
         return starting_poses(hand.template, dims, frame_pose, centre_z, self.query.shoulder_position(hand.side),
                               reach_in=self.config.reach_in, clearance=self.config.clearance)
 
