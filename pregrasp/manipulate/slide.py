@@ -32,6 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import ConvexHull
 
+from pregrasp.adapt.preshapes import HAND_FRICTION
 from pregrasp.knowledge.regions import RegionBounds
 from pregrasp.world.kinematics import Pose, SceneQuery, arm_ik
 from pregrasp.world.scene import TablePose, yaw_rotation
@@ -50,6 +51,7 @@ class SlideConfig:
     edge_clearance: float = 0.003  # m: ... but at least this far inside the region's edges
     distinct: float = 0.03  # m (+ 0.1 m per rad of yaw): a target this close to an avoided one is the same attempt (slides in physics end 1–3 cm from their target)
     roll_across: float = 0.02  # m: a drag from above may move a body of revolution lying on its side this far across its axis (`rolls_under`)
+    hand_friction: float = HAND_FRICTION  # μ_h of the pads on the object: the half-angle atan(0.8 μ_h) of a side pad's push cone (`drives`)
 
 
 @dataclass(frozen=True)
@@ -194,6 +196,43 @@ class SlidePlanner:
                   if t.distance <= 2e-3 and np.all(np.isfinite(t.object_point))]
         return np.asarray(points, dtype=float).reshape(-1, 3)
 
+    def pad_normals(self, pads: np.ndarray, pose: TablePose) -> np.ndarray:
+        """(k, 3) unit inward surface normals of the object (lying at `pose`) at the world points
+        `pads`: the normal of the mesh face nearest each point, turned into the world frame."""
+        if not len(pads):
+            return np.zeros((0, 3))
+        rotation = yaw_rotation(pose.yaw)
+        local = (pads - np.array([pose.x, pose.y, self.centre_z])) @ rotation
+        mesh = self.scene.object.mesh
+        _, _, faces = mesh.nearest.on_surface(local)
+        return -(np.asarray(mesh.face_normals)[faces] @ rotation.T)
+
+    def drives(self, start: TablePose, target: TablePose, normals: np.ndarray) -> bool:
+        """Whether pads touching the object with inward normals `normals` (`pad_normals`) can move it
+        toward `target`. A pad on its top (normal within 45° of straight down) presses it and drags
+        it by friction whichever way; pads on opposite sides (normals more than 120° apart) squeeze
+        it and drag it so too. A pad on its side only pushes: the direction d of the slide must lie
+        in the pad's cone of forces, within atan(0.8 μ_h) of its horizontal inward normal (20 %
+        margin, as `tips_over`). Pulled along its side by the fingers, it stays put (physics: a
+        2.2 kg jug hooked on its far side and dragged 0.7 m across, 90° from the pads' normals, did
+        not move, the fingers ran off it). Nothing touching: True (nothing to judge by)."""
+        direction = np.array([target.x - start.x, target.y - start.y])
+        norm = float(np.linalg.norm(direction))
+        if norm < 1e-6 or not len(normals):
+            return True
+        direction /= norm
+        if np.any(normals[:, 2] < -math.cos(math.pi / 4)):
+            return True
+        if len(normals) > 1 and float(np.min(normals @ normals.T)) < math.cos(math.radians(120)):
+            return True
+        horizontal = normals[:, :2]
+        lengths = np.linalg.norm(horizontal, axis=1)
+        side = lengths > 1e-9
+        if not np.any(side):
+            return True  # pads under the object only (its bottom): nothing pushes it sideways
+        cosines = (horizontal[side] @ direction) / lengths[side]
+        return bool(np.any(cosines >= math.cos(math.atan(0.8 * self.config.hand_friction))))
+
     def contact_height(self, sides: Sequence[str]) -> float:
         """Height above the table of the highest pad touching the object (where the push acts)."""
         return self._height(self.pad_points(sides))
@@ -208,6 +247,7 @@ class SlidePlanner:
         self._set_hands(hand_q)
         hold = self._hold(sides, arm_q, start)
         self._pads = self.pad_points(sides)
+        self._normals = self.pad_normals(self._pads, start)
         self._push_height = self._height(self._pads)
         return hold
 
@@ -269,6 +309,8 @@ class SlidePlanner:
             return refused("the object would tip over rather than slide in that direction")
         if self.rolls_under(start, target, self._pads):
             return refused("the object would roll under the pads rather than slide in that direction")
+        if not self.drives(start, target, self._normals):
+            return refused("no pad pushes the object in that direction (the pads would slip along its side)")
         # the end pose first: cheap rejection of unreachable targets
         end_seeds = {s: arm_q[s] for s in sides}
         obj_end = _pose_matrix(target, self.centre_z)
