@@ -141,6 +141,23 @@ def _middle_fingertip_above_box(robot, box_scene, height: float) -> SceneQuery:
     return query
 
 
+@pytest.mark.parametrize("height", [0.001, 0.0, -0.001])
+def test_a_pad_on_the_box_top_has_the_downward_inward_normal(robot, box_scene, height):
+    """The middle fingertip 1 mm above, touching or 1 mm into the box top: `pad_contacts` lists
+    it with a point on the top and the inward normal straight down, whatever the sign of the
+    distance (the normal runs from the pad capsule's axis to the object)."""
+    query = _middle_fingertip_above_box(robot, box_scene, height)
+    top = box_scene.table.top_z + BOX_EXTENTS[2]
+    mf = {t.finger: t for t in query.fingertip_distances("right")}["mf"]
+    contacts = [c for c in query.pad_contacts("right") if np.linalg.norm(c[0] - mf.object_point) < 1e-9]
+    assert len(contacts) == 1
+    point, normal = contacts[0]
+    assert point[2] == pytest.approx(top, abs=3e-4)
+    np.testing.assert_allclose(normal, [0.0, 0.0, -1.0], atol=0.05)
+    assert all(np.linalg.norm(n) == pytest.approx(1.0) for _, n in query.pad_contacts("right"))
+    assert not query.pad_contacts("right", within=-0.005)  # none 5 mm into the box
+
+
 def test_allowed_finger_contacts_are_not_collisions(robot, box_scene):
     query = _middle_fingertip_above_box(robot, box_scene, -0.002)
     contacts = query.collisions()

@@ -70,6 +70,52 @@ def test_a_bat_dragged_from_above_rolls_across_its_axis_but_slides_along_it():
     assert not box.rolls_under(start, moved(0.14 * across), handle_top[None, :])
 
 
+def test_side_pads_push_only_within_their_friction_cone():
+    """A dictionary lying at yaw 0.3: a pad on the middle of its far face has the inward normal
+    −x' of its frame; it pulls the box toward the robot and up to atan(0.8 μ_h) = 38.7° off that
+    (μ_h = 1), not at 45°, across (90°) or away. A pad on its top (normal straight down) drags it
+    any way, and so do pads squeezing two opposite faces."""
+    planner = SlidePlanner(SceneQuery(scene_for(load_library_object("dictionary"))))
+    start = TablePose(0.6, -0.3, 0.3)
+    far = np.array([-math.cos(0.3), -math.sin(0.3), 0.0])
+    top = np.array([0.0, 0.0, -1.0])
+
+    def toward(angle: float) -> TablePose:  # 0.3 m from the start, `angle` from the far pad's inward normal
+        heading = 0.3 + math.pi + angle
+        return TablePose(start.x + 0.3 * math.cos(heading), start.y + 0.3 * math.sin(heading), start.yaw)
+
+    for angle in (0.0, 35.0, -35.0):
+        assert planner.drives(start, toward(math.radians(angle)), far[None, :])
+    for angle in (45.0, -45.0, 90.0, 180.0):
+        assert not planner.drives(start, toward(math.radians(angle)), far[None, :])
+    assert planner.drives(start, toward(math.radians(90)), np.array([far, top]))
+    assert planner.drives(start, toward(math.radians(90)), np.array([far, -far]))
+    tilted = np.array([-0.6, 0.0, -0.8])  # on a rounded top edge, 53° from the horizontal: a top pad
+    assert planner.drives(start, toward(math.radians(90)), np.array([far, tilted]))
+    assert planner.drives(start, toward(math.radians(90)), np.zeros((0, 3)))  # nothing touches: nothing to judge by
+
+
+def test_the_pads_of_an_adapted_drag_on_a_ruler_are_on_its_top():
+    """The key two-finger drag adapted to a 2 mm ruler touches its top next to an edge: the pads'
+    normals point down (a mesh's nearest face there may be its side), so every way drives it."""
+    scene = scene_for(load_library_object("ruler_15cm"))
+    query = SceneQuery(scene)
+    pose = TablePose(0.4197, 0.1305, -0.8475)  # Table 2 pose 16
+    db = load_database()
+    category = db.categories["flat"]
+    adapted = [a for a in adapt_preshapes(scene, pose, category_inputs(db, category, scene, pose)).adapted
+               if a.name == "key_two_finger_drag"]
+    assert adapted
+    planner = SlidePlanner(query)
+    query.set_configuration(Planner(scene, db).home, pose)
+    hand = adapted[0].hands[0]
+    query.set_arm(hand.side, np.asarray(hand.arm_q))
+    query.set_joints(dict(hand.hand_q))
+    points, normals = planner._pad_contacts([hand.side])
+    assert len(points) >= 1 and np.all(normals[:, 2] < -0.9)
+    assert planner.drives(pose, TablePose(0.31, -0.28, pose.yaw), normals)
+
+
 def test_targets_lie_in_the_region_nearest_first():
     region = RegionBounds(0.31, 0.33, -0.55, -0.15)
     start = TablePose(0.75, -0.35, 0.4)

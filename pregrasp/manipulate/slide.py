@@ -192,23 +192,16 @@ class SlidePlanner:
 
     def pad_points(self, sides: Sequence[str]) -> np.ndarray:
         """(k, 3) the object's points the pads touch (within 2 mm), world frame, at the query's state."""
-        points = [t.object_point for side in sides for t in self.query.fingertip_distances(side)
-                  if t.distance <= 2e-3 and np.all(np.isfinite(t.object_point))]
-        return np.asarray(points, dtype=float).reshape(-1, 3)
+        return self._pad_contacts(sides)[0]
 
-    def pad_normals(self, pads: np.ndarray, pose: TablePose) -> np.ndarray:
-        """(k, 3) unit inward surface normals of the object (lying at `pose`) at the world points
-        `pads`: the normal of the mesh face nearest each point, turned into the world frame."""
-        if not len(pads):
-            return np.zeros((0, 3))
-        rotation = yaw_rotation(pose.yaw)
-        local = (pads - np.array([pose.x, pose.y, self.centre_z])) @ rotation
-        mesh = self.scene.object.mesh
-        _, _, faces = mesh.nearest.on_surface(local)
-        return -(np.asarray(mesh.face_normals)[faces] @ rotation.T)
+    def _pad_contacts(self, sides: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
+        """(points, inward normals), each (k, 3), of the pads touching the object (`SceneQuery.pad_contacts`)."""
+        contacts = [c for side in sides for c in self.query.pad_contacts(side)]
+        points = np.asarray([p for p, _ in contacts], dtype=float).reshape(-1, 3)
+        return points, np.asarray([n for _, n in contacts], dtype=float).reshape(-1, 3)
 
     def drives(self, start: TablePose, target: TablePose, normals: np.ndarray) -> bool:
-        """Whether pads touching the object with inward normals `normals` (`pad_normals`) can move it
+        """Whether pads touching the object with inward normals `normals` (`SceneQuery.pad_contacts`) can move it
         toward `target`. A pad on its top (normal within 45° of straight down) presses it and drags
         it by friction whichever way; pads on opposite sides (normals more than 120° apart) squeeze
         it and drag it so too. A pad on its side only pushes: the direction d of the slide must lie
@@ -246,8 +239,7 @@ class SlidePlanner:
         the pads touching there (`_pads`) with the height of the push (`_push_height`)."""
         self._set_hands(hand_q)
         hold = self._hold(sides, arm_q, start)
-        self._pads = self.pad_points(sides)
-        self._normals = self.pad_normals(self._pads, start)
+        self._pads, self._normals = self._pad_contacts(sides)
         self._push_height = self._height(self._pads)
         return hold
 

@@ -587,6 +587,28 @@ class SceneQuery:
                                     object_clearance=object_clearance))
 
     # -- distances
+    def pad_contacts(self, side: str, within: float = 2e-3) -> tuple[tuple[np.ndarray, np.ndarray], ...]:
+        """The object's points its distal pads touch (signed distance ≤ `within`) and the object's
+        inward surface normal there, world frame: (point, normal) per touching pad. The normal
+        points from the pad capsule's axis (its segment's point nearest the pad's surface point)
+        to the object's point: the contact normal of a capsule on a convex part, well defined at
+        zero or negative distance and on an edge (the capsule's radius dominates the GJK/EPA
+        noise of the nearest points, which lie a fraction of a millimetre apart there)."""
+        out = []
+        for tip in self.fingertip_distances(side, max_distance=max(within, 1e-3) * 2):
+            if tip.distance > within or not np.all(np.isfinite(tip.object_point)):
+                continue
+            geom = self._distal[side][tip.finger]
+            centre = self.data.geom_xpos[geom]
+            axis_point = centre.copy()
+            if self.model.geom_type[geom] == mujoco.mjtGeom.mjGEOM_CAPSULE:
+                axis = self.data.geom_xmat[geom].reshape(3, 3)[:, 2]
+                half = float(self.model.geom_size[geom][1])
+                axis_point = centre + float(np.clip((tip.finger_point - centre) @ axis, -half, half)) * axis
+            inward = tip.object_point - axis_point
+            out.append((tip.object_point.copy(), inward / max(float(np.linalg.norm(inward)), 1e-12)))
+        return tuple(out)
+
     def fingertip_distances(self, side: str, max_distance: float = 0.5) -> tuple[FingertipDistance, ...]:
         """Signed distance from each finger's distal pad (its collision capsule) to the object:
         the minimum over the object's convex parts (mj_geomDistance; exact for convex parts,
