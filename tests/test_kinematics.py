@@ -142,20 +142,22 @@ def _middle_fingertip_above_box(robot, box_scene, height: float) -> SceneQuery:
 
 
 @pytest.mark.parametrize("height", [0.001, 0.0, -0.001])
-def test_a_pad_on_the_box_top_has_the_downward_inward_normal(robot, box_scene, height):
-    """The middle fingertip 1 mm above, touching or 1 mm into the box top: `pad_contacts` lists
-    it with a point on the top and the inward normal straight down, whatever the sign of the
-    distance (the normal runs from the pad capsule's axis to the object)."""
+def test_a_fingertip_on_the_box_top_has_the_downward_inward_normal(robot, box_scene, height):
+    """The middle fingertip 1 mm above, touching or 1 mm into the box top: `hand_contacts` lists
+    a contact on the top there with the inward normal straight down, whatever the sign of the
+    distance; none within 0.5 mm when it is 1 mm above; the model's margins are left as they were."""
     query = _middle_fingertip_above_box(robot, box_scene, height)
     top = box_scene.table.top_z + BOX_EXTENTS[2]
+    margins = box_scene.model.geom_margin.copy()
     mf = {t.finger: t for t in query.fingertip_distances("right")}["mf"]
-    contacts = [c for c in query.pad_contacts("right") if np.linalg.norm(c[0] - mf.object_point) < 1e-9]
-    assert len(contacts) == 1
-    point, normal = contacts[0]
-    assert point[2] == pytest.approx(top, abs=3e-4)
-    np.testing.assert_allclose(normal, [0.0, 0.0, -1.0], atol=0.05)
-    assert all(np.linalg.norm(n) == pytest.approx(1.0) for _, n in query.pad_contacts("right"))
-    assert not query.pad_contacts("right", within=-0.005)  # none 5 mm into the box
+    contacts = [c for c in query.hand_contacts("right") if np.linalg.norm(c[0][:2] - mf.object_point[:2]) < 0.01]
+    assert contacts
+    for point, normal in contacts:
+        assert point[2] == pytest.approx(top + height / 2, abs=5e-4)  # midway between the surfaces
+        np.testing.assert_allclose(normal, [0.0, 0.0, -1.0], atol=1e-6)
+    np.testing.assert_array_equal(box_scene.model.geom_margin, margins)
+    near = [c for c in query.hand_contacts("right", within=5e-4) if np.linalg.norm(c[0][:2] - mf.object_point[:2]) < 0.01]
+    assert bool(near) == (height <= 0.0)
 
 
 def test_allowed_finger_contacts_are_not_collisions(robot, box_scene):

@@ -95,9 +95,10 @@ def test_side_pads_push_only_within_their_friction_cone():
     assert planner.drives(start, toward(math.radians(90)), np.zeros((0, 3)))  # nothing touches: nothing to judge by
 
 
-def test_the_pads_of_an_adapted_drag_on_a_ruler_are_on_its_top():
-    """The key two-finger drag adapted to a 2 mm ruler touches its top next to an edge: the pads'
-    normals point down (a mesh's nearest face there may be its side), so every way drives it."""
+def test_the_contacts_of_an_adapted_drag_on_a_ruler_are_on_its_top():
+    """The key two-finger drag adapted to a 2 mm ruler touches its top next to an edge: the
+    contact normals point down (the mesh's nearest face to such a point may be its side), so
+    every way drives it."""
     scene = scene_for(load_library_object("ruler_15cm"))
     query = SceneQuery(scene)
     pose = TablePose(0.4197, 0.1305, -0.8475)  # Table 2 pose 16
@@ -111,8 +112,8 @@ def test_the_pads_of_an_adapted_drag_on_a_ruler_are_on_its_top():
     hand = adapted[0].hands[0]
     query.set_arm(hand.side, np.asarray(hand.arm_q))
     query.set_joints(dict(hand.hand_q))
-    points, normals = planner._pad_contacts([hand.side])
-    assert len(points) >= 1 and np.all(normals[:, 2] < -0.9)
+    normals = planner.contact_normals([hand.side])
+    assert len(normals) >= 1 and np.all(normals[:, 2] < -0.9)
     assert planner.drives(pose, TablePose(0.31, -0.28, pose.yaw), normals)
 
 

@@ -51,7 +51,7 @@ class SlideConfig:
     edge_clearance: float = 0.003  # m: ... but at least this far inside the region's edges
     distinct: float = 0.03  # m (+ 0.1 m per rad of yaw): a target this close to an avoided one is the same attempt (slides in physics end 1–3 cm from their target)
     roll_across: float = 0.02  # m: a drag from above may move a body of revolution lying on its side this far across its axis (`rolls_under`)
-    hand_friction: float = HAND_FRICTION  # μ_h of the pads on the object: the half-angle atan(0.8 μ_h) of a side pad's push cone (`drives`)
+    hand_friction: float = HAND_FRICTION  # μ_h of the hand on the object: atan(0.8 μ_h) is the half-angle of a side contact's push cone (`drives`)
 
 
 @dataclass(frozen=True)
@@ -192,23 +192,26 @@ class SlidePlanner:
 
     def pad_points(self, sides: Sequence[str]) -> np.ndarray:
         """(k, 3) the object's points the pads touch (within 2 mm), world frame, at the query's state."""
-        return self._pad_contacts(sides)[0]
+        points = [t.object_point for side in sides for t in self.query.fingertip_distances(side)
+                  if t.distance <= 2e-3 and np.all(np.isfinite(t.object_point))]
+        return np.asarray(points, dtype=float).reshape(-1, 3)
 
-    def _pad_contacts(self, sides: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
-        """(points, inward normals), each (k, 3), of the pads touching the object (`SceneQuery.pad_contacts`)."""
-        contacts = [c for side in sides for c in self.query.pad_contacts(side)]
-        points = np.asarray([p for p, _ in contacts], dtype=float).reshape(-1, 3)
-        return points, np.asarray([n for _, n in contacts], dtype=float).reshape(-1, 3)
+    def contact_normals(self, sides: Sequence[str]) -> np.ndarray:
+        """(k, 3) the object's inward normals where the hands touch it (within 2 mm): pads,
+        phalanges and palm (`SceneQuery.hand_contacts`), at the query's state."""
+        normals = [n for side in sides for _, n in self.query.hand_contacts(side)]
+        return np.asarray(normals, dtype=float).reshape(-1, 3)
 
     def drives(self, start: TablePose, target: TablePose, normals: np.ndarray) -> bool:
-        """Whether pads touching the object with inward normals `normals` (`SceneQuery.pad_contacts`) can move it
-        toward `target`. A pad on its top (normal within 45° of straight down) presses it and drags
-        it by friction whichever way; pads on opposite sides (normals more than 120° apart) squeeze
-        it and drag it so too. A pad on its side only pushes: the direction d of the slide must lie
-        in the pad's cone of forces, within atan(0.8 μ_h) of its horizontal inward normal (20 %
-        margin, as `tips_over`). Pulled along its side by the fingers, it stays put (physics: a
-        2.2 kg jug hooked on its far side and dragged 0.7 m across, 90° from the pads' normals, did
-        not move, the fingers ran off it). Nothing touching: True (nothing to judge by)."""
+        """Whether the hands, touching the object with inward normals `normals` (`contact_normals`),
+        can move it toward `target`. A contact on its top (normal within 45° of straight down)
+        presses it and drags it by friction whichever way; contacts on opposite sides (normals more
+        than 120° apart) squeeze it and drag it so too. A contact on its side only pushes: the
+        direction d of the slide must lie in its cone of forces, within atan(0.8 μ_h) of its
+        horizontal inward normal (20 % margin, as `tips_over`). Pulled along its side by the
+        fingers, it stays put (physics: a 3.85 kg jug hooked on its far side and dragged 0.7 m
+        across, 90° from the pads' normals, did not move; the fingers ran off it). Nothing
+        touching: True (nothing to judge by)."""
         direction = np.array([target.x - start.x, target.y - start.y])
         norm = float(np.linalg.norm(direction))
         if norm < 1e-6 or not len(normals):
@@ -222,7 +225,7 @@ class SlidePlanner:
         lengths = np.linalg.norm(horizontal, axis=1)
         side = lengths > 1e-9
         if not np.any(side):
-            return True  # pads under the object only (its bottom): nothing pushes it sideways
+            return True  # contacts under the object only (its bottom)
         cosines = (horizontal[side] @ direction) / lengths[side]
         return bool(np.any(cosines >= math.cos(math.atan(0.8 * self.config.hand_friction))))
 
@@ -239,7 +242,8 @@ class SlidePlanner:
         the pads touching there (`_pads`) with the height of the push (`_push_height`)."""
         self._set_hands(hand_q)
         hold = self._hold(sides, arm_q, start)
-        self._pads, self._normals = self._pad_contacts(sides)
+        self._pads = self.pad_points(sides)
+        self._normals = self.contact_normals(sides)
         self._push_height = self._height(self._pads)
         return hold
 
@@ -302,7 +306,7 @@ class SlidePlanner:
         if self.rolls_under(start, target, self._pads):
             return refused("the object would roll under the pads rather than slide in that direction")
         if not self.drives(start, target, self._normals):
-            return refused("no pad pushes the object in that direction (the pads would slip along its side)")
+            return refused("nothing of the hand pushes the object in that direction (it would slip along its side)")
         # the end pose first: cheap rejection of unreachable targets
         end_seeds = {s: arm_q[s] for s in sides}
         obj_end = _pose_matrix(target, self.centre_z)

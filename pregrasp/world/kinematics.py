@@ -587,26 +587,32 @@ class SceneQuery:
                                     object_clearance=object_clearance))
 
     # -- distances
-    def pad_contacts(self, side: str, within: float = 2e-3) -> tuple[tuple[np.ndarray, np.ndarray], ...]:
-        """The object's points its distal pads touch (signed distance ≤ `within`) and the object's
-        inward surface normal there, world frame: (point, normal) per touching pad. The normal
-        points from the pad capsule's axis (its segment's point nearest the pad's surface point)
-        to the object's point: the contact normal of a capsule on a convex part, well defined at
-        zero or negative distance and on an edge (the capsule's radius dominates the GJK/EPA
-        noise of the nearest points, which lie a fraction of a millimetre apart there)."""
+    def hand_contacts(self, side: str, within: float = 2e-3) -> tuple[tuple[np.ndarray, np.ndarray], ...]:
+        """Where the hand of `side` (any of its geoms: pads, phalanges, palm) touches the object,
+        nearer than `within`: (point, the object's inward surface normal there) per contact, world
+        frame, from MuJoCo's narrow phase (`mj_collision`, with the object's geoms given that
+        margin for this call only): its contact normal is well defined at zero or negative
+        distance and on a thin object's edge, where nearest points lie a fraction of a
+        millimetre apart."""
+        m, d = self.model, self.data
+        ids = self._object_geom_array
+        margins = m.geom_margin[ids].copy()
+        m.geom_margin[ids] = np.maximum(margins, within)
+        try:
+            mujoco.mj_collision(m, d)
+        finally:
+            m.geom_margin[ids] = margins
+        hand, objects = self._hand_geom_sets[side], self.scene.object_geoms
         out = []
-        for tip in self.fingertip_distances(side, max_distance=max(within, 1e-3) * 2):
-            if tip.distance > within or not np.all(np.isfinite(tip.object_point)):
+        for i in range(d.ncon):
+            contact = d.contact[i]
+            g1, g2 = int(contact.geom1), int(contact.geom2)
+            if contact.dist > within:
                 continue
-            geom = self._distal[side][tip.finger]
-            centre = self.data.geom_xpos[geom]
-            axis_point = centre.copy()
-            if self.model.geom_type[geom] == mujoco.mjtGeom.mjGEOM_CAPSULE:
-                axis = self.data.geom_xmat[geom].reshape(3, 3)[:, 2]
-                half = float(self.model.geom_size[geom][1])
-                axis_point = centre + float(np.clip((tip.finger_point - centre) @ axis, -half, half)) * axis
-            inward = tip.object_point - axis_point
-            out.append((tip.object_point.copy(), inward / max(float(np.linalg.norm(inward)), 1e-12)))
+            if g1 in hand and g2 in objects:
+                out.append((contact.pos.copy(), contact.frame[:3].copy()))  # the frame's normal points from geom1 to geom2
+            elif g2 in hand and g1 in objects:
+                out.append((contact.pos.copy(), -contact.frame[:3]))
         return tuple(out)
 
     def fingertip_distances(self, side: str, max_distance: float = 0.5) -> tuple[FingertipDistance, ...]:
