@@ -43,7 +43,7 @@ import itertools
 import math
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import astuple, dataclass, replace
 
 import mink
 import mujoco
@@ -132,6 +132,12 @@ class PlannerConfig:
     # that held moved 0.04), then fell 13.5 cm
     physics_hold_s: float = 2.0
     physics_slides: int = 6  # slides executed in physics per plan at most (with `physics_check`)
+    # §4.2's restart gets this share of each count budget of the plan (grasp candidates, physics
+    # checks, slides in physics) on top of what was used before it: a restart after slides that
+    # fell short had none left to check its own (a dictionary and a food container dragged to the
+    # body centre stopped 1-11 cm short of F, aimed farther stopped at the same place, and the §4.6
+    # attempts toward the box edge band used the rest)
+    restart_share: float = 0.5
     slide_corrections: int = 2  # a slide that falls short in physics is aimed past its target by the shortfall this often
     slide_rest_s: float = 2.0  # s a slide played in physics goes on after the retreat at most, the hand still, until the object rests there (`StillObject`); the closed loop waits as long at most before it re-plans
     # the other categories tried after the classified one's templates fail, best fitting first
@@ -146,7 +152,7 @@ class PlannerConfig:
         positive = ("time_budget_s", "motion_time_s", "dt", "lift_height", "retreat", "slide_speed", "slide_slow_speed",
                     "lift_speed", "arm_speed", "press_force_safety", "palm_force_safety", "physics_rise")
         at_least_zero = ("slide_slow_start", "slide_slow_end", "squeeze", "palm_press", "press", "move_clearance",
-                         "physics_hold_s", "slide_rest_s")
+                         "physics_hold_s", "slide_rest_s", "restart_share")
         counts = ("grasp_candidates", "plan_grasp_candidates", "direct_grasp_types", "motion_checks", "other_targets", "restarts",
                   "adaptation_preshapes", "physics_checks", "search_physics_checks", "physics_slides", "slide_corrections")
 
@@ -160,7 +166,7 @@ class PlannerConfig:
             for name in names:
                 if not ok(getattr(self, name)):
                     raise ValueError(f"PlannerConfig.{name} must be {what}, not {getattr(self, name)!r}")
-        for name in ("arm_speed", "physics_rise"):
+        for name in ("arm_speed", "physics_rise", "restart_share"):
             if getattr(self, name) > 1:
                 raise ValueError(f"PlannerConfig.{name} is a fraction: at most 1, not {getattr(self, name)!r}")
         if not all(isinstance(v, int | float) and 0 < v <= 1 for v in self.fallback_shares):
@@ -327,13 +333,17 @@ class Planner:
         depth = object_depth(self.scene, pose)
         return {m: resolve_region(self.db.regions[self.db.manipulations[m].final_region], self.anchors, depth) for m in category.manipulations}
 
-    def _grant(self, share: float) -> None:
-        """Give the next category attempt `share` of each of the plan's count budgets (grasp
-        candidates, physics checks, slides in physics) on top of what the plan has used."""
+    def _grant(self, share: float, keep: bool = False) -> None:
+        """Give the next category attempt (or §4.2 restart) `share` of each of the plan's count
+        budgets (grasp candidates, physics checks, slides in physics) on top of what the plan has
+        used; `keep`: never less than the caps left before."""
         cfg = self.config
-        self.caps = Budgets(self.grasp_candidates_used + math.ceil(share * cfg.plan_grasp_candidates),
-                            self.physics_checks_used + math.ceil(share * cfg.physics_checks),
-                            self.physics_slides_used + math.ceil(share * cfg.physics_slides))
+        granted = Budgets(self.grasp_candidates_used + math.ceil(share * cfg.plan_grasp_candidates),
+                          self.physics_checks_used + math.ceil(share * cfg.physics_checks),
+                          self.physics_slides_used + math.ceil(share * cfg.physics_slides))
+        if keep:
+            granted = Budgets(*(max(a, b) for a, b in zip(astuple(granted), astuple(self.caps))))
+        self.caps = granted
 
     def _pregrasp(self, pose: TablePose, rng: np.random.Generator, seed: int, started: float) -> Plan:
         """The classified category's templates (`_with_category`); when they give no plan, the
@@ -487,6 +497,7 @@ class Planner:
             if best_partial is None or restart == self.config.restarts:
                 break
             reached = best_partial[1].reached
+            self._grant(self.config.restart_share, keep=True)
             if self.config.physics_check:  # the next slide starts where physics leaves the object
                 try:
                     _, reached = self._physics_slides(pose, [*performed, (best_partial[2], best_partial[1], reached)], seed)

@@ -289,11 +289,28 @@ def test_plan_command_bad_input(capsys):
     ("physics_checks", -1, "physics_checks must be a count"),
     ("restarts", 1.5, "restarts must be a count"),
     ("arm_speed", 1.5, "arm_speed is a fraction"),
+    ("restart_share", 1.2, "restart_share is a fraction"),
+    ("restart_share", -0.1, "restart_share must be a number >= 0"),
     ("fallback_shares", (0.5, 0.0), "fallback_shares must be fractions"),
 ])
 def test_planner_config_refuses_values_it_cannot_use_naming_the_field(field, value, message):
     with pytest.raises(ValueError, match=message):
         PlannerConfig(**{field: value})
+
+
+def test_a_restart_gets_its_share_of_the_count_budgets_on_top_of_those_used():
+    """§4.2's restart with the defaults (1800 candidates, 12 checks, 6 slides in physics, share
+    1/2): after a first round that used them all it may use 900, 6 and 3 more; after one that
+    used few it keeps the caps it had."""
+    from pregrasp.planner import Budgets
+    planner = Planner(scene_for(load_library_object("cd")), load_database())
+    planner.grasp_candidates_used, planner.physics_checks_used, planner.physics_slides_used = 1800, 12, 6
+    planner._grant(planner.config.restart_share, keep=True)
+    assert planner.caps == Budgets(2700, 18, 9)
+    planner.caps = Budgets(1800, 12, 6)
+    planner.grasp_candidates_used, planner.physics_checks_used, planner.physics_slides_used = 100, 2, 4
+    planner._grant(planner.config.restart_share, keep=True)
+    assert planner.caps == Budgets(1800, 12, 7)
 
 
 def test_free_space_motions_are_collision_free_at_twice_the_resolution(cd_planner, cd_plan):
