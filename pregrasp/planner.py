@@ -1274,6 +1274,13 @@ class _TrajectoryBuilder:
                             **{k: v for s in sides for k, v in self._ik_joint_values(s, paths[s][-1]).items()}})
             self._retreat(sides, names, slide.expected_end)
             object_pose = landed
+            self._sync_query(landed)
+            if self.query.in_collision():
+                # physics left the object nearer the retreated hand than the slide expected (a
+                # 3.85 kg jug pushed by the palm to the body centre came to rest 3.6 mm into the
+                # wrist's link there): up and away once more before the next motion is planned (a
+                # move, not a retreat: the closed loop counts slides by their retreats)
+                self._retreat(sides, names, landed, name="clear the object", kind="move")
 
     def grasp_tail(self, hands: Sequence[HandGrasp], object_pose: TablePose) -> None:
         """From the hands at their approach poses: in to the grasp, (two hands) press the palms
@@ -1290,7 +1297,8 @@ class _TrajectoryBuilder:
         self._dwell("hold grip", "close", names)
         self._lift(hands, names, object_pose, self.p.config.lift_height)
 
-    def _retreat(self, sides: Sequence[str], names: Sequence[str], object_pose: TablePose) -> None:
+    def _retreat(self, sides: Sequence[str], names: Sequence[str], object_pose: TablePose, name: str = "retreat",
+                 kind: str = "retreat") -> None:
         """Each palm straight up by `retreat`, or by half of it where the arm cannot go that high
         collision-free (a hand close to the body: raising it folds the elbow onto the shoulder);
         failing both, the same distances up and away from the shoulder at 45° (the elbow
@@ -1314,7 +1322,7 @@ class _TrajectoryBuilder:
             if not result.success:
                 raise PlanningFailure(f"the {side} hand cannot retreat from the object after the slide")
             goal.update(self._ik_joint_values(side, result.q))
-        self._straight("retreat", "retreat", names, goal)
+        self._straight(name, kind, names, goal)
 
     def _press_palms(self, hands: Sequence[HandGrasp], names: Sequence[str], object_pose: TablePose) -> None:
         """Move each palm along its normal, into the object, by `palm_depth`: with two hands the
