@@ -375,6 +375,30 @@ def test_palms_press_as_deep_as_the_weight_needs(name):
         assert depth == planner.config.palm_press
 
 
+def test_a_hand_whose_retreat_ends_inside_the_landed_object_clears_it_first():
+    """Table 2 pose 5 of the 3.85 kg jug: the palm pushes it from its outer side to the body
+    centre, where physics leaves it a few mm into the right wrist's link as the retreat left it;
+    the plan moves that hand up and away ("clear the object", a move: the closed loop counts
+    slides by their retreats) before the two-handed grasp, which then starts clear of the jug."""
+    planner = Planner(scene_for(load_library_object("water_jug")), load_database())
+    plan = planner.plan(TablePose(0.7130680383425639, -0.5332942912250755, -2.292756278181666), "pregrasp", seed=5)
+    assert plan.success, plan.failure
+    names = [p.name for p in plan.phases]
+    assert "clear the object" in names and plan.grasp_type == "two_handed_cylinder_grasp"
+    k = names.index("clear the object")
+    assert plan.phases[k].kind == "move" and plan.phases[k - 1].kind == "retreat"
+    state = dict(zip(planner._names, planner.home))
+
+    def collides_after(phases) -> bool:
+        for phase in phases:
+            state.update(zip(phase.trajectory.joint_names, map(float, phase.trajectory.end)))
+        planner.query.set_configuration(np.array([state[n] for n in planner._names]), plan.final_pose)
+        return planner.query.in_collision()
+
+    assert collides_after(plan.phases[:k])
+    assert not collides_after(plan.phases[k:k + 1])
+
+
 def test_a_grasp_search_ends_when_its_physics_checks_are_used_up(cd_planner, cd_plan):
     """A search whose share of physics checks is spent stops at its next kinematically stable
     grasp (none found after it could be confirmed) and tries no further grasp types, leaving the
