@@ -517,18 +517,9 @@ class SceneQuery:
         than that count as well (their `depth` is then minus the gap): MuJoCo reports those
         pairs while the object's geoms carry that margin, for this call only."""
         object_tolerance = tolerance if object_tolerance is None else object_tolerance
-        m, d = self.model, self.data
+        d = self.data
         objects = self.scene.object_geoms
-        if object_clearance > 0.0:
-            ids = self._object_geom_array
-            margins = m.geom_margin[ids].copy()
-            m.geom_margin[ids] = np.maximum(margins, object_clearance)
-            try:
-                mujoco.mj_collision(m, d)
-            finally:
-                m.geom_margin[ids] = margins
-        else:
-            mujoco.mj_collision(m, d)
+        self._collide(object_clearance)
         side_of = self.scene.robot_geom_side
         found: list[Contact] = []
         loosest = max(tolerance, object_tolerance)
@@ -568,6 +559,22 @@ class SceneQuery:
                 break
         return found
 
+    def _collide(self, object_margin: float = 0.0) -> None:
+        """`mj_collision` at the current state; with `object_margin` > 0 (m) the object's geoms
+        carry at least that margin for this call only, so that MuJoCo reports the pairs nearer
+        than it too (their `dist` then positive)."""
+        m, d = self.model, self.data
+        if object_margin <= 0.0:
+            mujoco.mj_collision(m, d)
+            return
+        ids = self._object_geom_array
+        margins = m.geom_margin[ids].copy()
+        m.geom_margin[ids] = np.maximum(margins, object_margin)
+        try:
+            mujoco.mj_collision(m, d)
+        finally:
+            m.geom_margin[ids] = margins
+
     def _same_hand(self, g1: int, g2: int) -> bool:
         side = self.scene.robot_geom_side.get(g1)
         if side is None or side != self.scene.robot_geom_side.get(g2):
@@ -594,14 +601,8 @@ class SceneQuery:
         margin for this call only): its contact normal is well defined at zero or negative
         distance and on a thin object's edge, where nearest points lie a fraction of a
         millimetre apart."""
-        m, d = self.model, self.data
-        ids = self._object_geom_array
-        margins = m.geom_margin[ids].copy()
-        m.geom_margin[ids] = np.maximum(margins, within)
-        try:
-            mujoco.mj_collision(m, d)
-        finally:
-            m.geom_margin[ids] = margins
+        self._collide(within)
+        d = self.data
         hand, objects = self._hand_geom_sets[side], self.scene.object_geoms
         out = []
         for i in range(d.ncon):
