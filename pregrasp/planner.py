@@ -88,6 +88,7 @@ class PlannerConfig:
     dt: float = 0.01  # s, trajectory sampling
     lift_height: float = 0.15  # m
     retreat: float = 0.06  # m, palm back from the object after the slide
+    lift_off: float = 0.01  # m: after a slide the palms rise this far while the pads unload, before the fingers open
     # the lift at 10 cm/s: at 5 cm/s the same plans (11 Table 2 plans lifted at both) simulated 8 %
     # longer. A slide cruises at 10 cm/s but starts and ends at 5 cm/s (`slide_step_times`): at
     # 10 cm/s throughout, a bat released from its drag rolled on 2.4 cm while the arm moved to the
@@ -152,7 +153,7 @@ class PlannerConfig:
         positive = ("time_budget_s", "motion_time_s", "dt", "lift_height", "retreat", "slide_speed", "slide_slow_speed",
                     "lift_speed", "arm_speed", "press_force_safety", "palm_force_safety", "physics_rise")
         at_least_zero = ("slide_slow_start", "slide_slow_end", "squeeze", "palm_press", "press", "move_clearance",
-                         "physics_hold_s", "slide_rest_s", "restart_share")
+                         "physics_hold_s", "slide_rest_s", "restart_share", "lift_off")
         counts = ("grasp_candidates", "plan_grasp_candidates", "direct_grasp_types", "motion_checks", "other_targets", "restarts",
                   "adaptation_preshapes", "physics_checks", "search_physics_checks", "physics_slides", "slide_corrections")
 
@@ -1268,10 +1269,14 @@ class _TrajectoryBuilder:
             times = slide_step_times(slide.object_poses, cruise, cfg.slide_slow_speed, cfg.slide_slow_start, cfg.slide_slow_end)
             self._through("slide", "slide", names, waypoints, np.maximum(times, self.dt), object_moves=True)
             self._dwell("arrive at slide end", "slide", names)
-            # open away from the object (the template may lie inside it: returning there would press harder)
+            # unload the pads, then open away from the object (the template may lie inside it:
+            # returning there would press harder). Unloading lifts the palms off by `lift_off`
+            # with the fingers at contact: opening fingers that still press sweep their tips
+            # along the object (a 15 cm ruler held by a key drag moved 2.3 cm while they opened)
             self._straight("release", "release", names,
-                           {**self._pressed(adapted, directions, -cfg.press),
-                            **{k: v for s in sides for k, v in self._ik_joint_values(s, paths[s][-1]).items()}})
+                           {**self._pressed(adapted, directions, 0.0),
+                            **{k: v for s in sides for k, v in self._ik_joint_values(s, self._lifted_off(s, paths[s][-1])).items()}})
+            self._straight("open fingers", "release", names, self._pressed(adapted, directions, -cfg.press))
             self._retreat(sides, names, slide.expected_end)
             object_pose = landed
             self._sync_query(landed)
@@ -1296,6 +1301,14 @@ class _TrajectoryBuilder:
         self._straight("close hand", "close", names, _squeezed(self.robot, closed, self.p.config.squeeze, opened))
         self._dwell("hold grip", "close", names)
         self._lift(hands, names, object_pose, self.p.config.lift_height)
+
+    def _lifted_off(self, side: str, q: np.ndarray) -> np.ndarray:
+        """The arm joints `q` with the palm raised straight up by `lift_off`, its orientation kept
+        (IK from `q`); `q` itself where the arm cannot rise that far."""
+        self.query.set_arm(side, q)
+        palm = self.query.palm_pose(side)
+        result = arm_ik(self.robot, side).solve(Pose(palm.pos + np.array([0.0, 0.0, self.p.config.lift_off]), palm.rot), seed=q)
+        return result.q if result.success else np.asarray(q)
 
     def _retreat(self, sides: Sequence[str], names: Sequence[str], object_pose: TablePose, name: str = "retreat",
                  kind: str = "retreat") -> None:
