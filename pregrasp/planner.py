@@ -38,14 +38,12 @@ leaves the object, not where the kinematic slide put it.
 from __future__ import annotations
 
 import contextlib
-import copy
 import itertools
 import math
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import astuple, dataclass, replace
 
-import mink
 import mujoco
 import numpy as np
 
@@ -1389,19 +1387,7 @@ class _TrajectoryBuilder:
         """The arm's IK solver with the wrist joints held at their values in `q` (physics: the
         hand's wrist servos are soft, kp 5 N m/rad; a wrist that turns during a lift rolls the
         object out of the grip, so the arm alone carries the palm)."""
-        base = arm_ik(self.robot, side)
-        solver = copy.copy(base)
-        limits = base.limits.copy()
-        held = mink.ConfigurationLimit(base.model)  # the bounds of the shared model, then narrowed (no model copy)
-        held.lower, held.upper = held.lower.copy(), held.upper.copy()
-        for i, name in enumerate(base.joint_names):
-            if name in self.robot.wrist_joints(side):
-                limits[i] = (q[i] - 1e-6, q[i] + 1e-6)
-                adr = base.model.jnt_qposadr[base.model.joint(name).id]
-                held.lower[adr], held.upper[adr] = limits[i]
-        solver.limits = limits
-        solver.mink_limits = [held]
-        return solver
+        return arm_ik(self.robot, side).holding(self.robot.wrist_joints(side), q)
 
     def _robot_contacts(self) -> set[tuple[str, str]]:
         """The pairs of robot geoms in contact with each other at the query's state."""

@@ -37,19 +37,11 @@ def test_inside_shift_moves_only_spheres_inside_the_box():
     assert _inside_shifts(parts, spheres, np.array([0.01]), u) == pytest.approx([0.005, 0.0, 0.0])
 
 
-def test_line_intervals_follow_their_definition_face_by_face():
-    """The jug's convex parts (3, over a thousand faces), seeded lines along an oblique direction
-    with sphere radii: each interval is, face by face, the largest entering bound and the
-    smallest leaving bound of −s/a (s = n·p + b − r, a = n·d), empty where a parallel face has
-    s > 0; and a cube crossed along its diagonal is entered at t = 0.5 and left at t = 1.5."""
-    jug = load_library_object("water_jug")
-    parts = _part_planes(jug.convex_parts, yaw_rotation(0.4), np.array([0.5, -0.3, 0.85]))
-    rng = np.random.default_rng(3)
-    d = np.array([0.6, -0.64, 0.48])
-    points = np.array([0.5, -0.3, 0.85]) + rng.uniform(-0.12, 0.12, (60, 3))
-    radii = rng.uniform(0.0, 0.02, 60)
-    lo, hi = _line_intervals(parts, points, d, radii)
+def _intervals_face_by_face(parts, points, d, radii):
+    """`_line_intervals` by its definition, one face at a time."""
     bounds = list(parts.starts) + [len(parts.planes)]
+    lo = np.full((len(points), len(parts.starts)), math.inf)
+    hi = np.full((len(points), len(parts.starts)), -math.inf)
     for i, (p, r) in enumerate(zip(points, radii)):
         for k in range(len(parts.starts)):
             low, high = -math.inf, math.inf
@@ -62,10 +54,31 @@ def test_line_intervals_follow_their_definition_face_by_face():
                     low = max(low, -s / a)
                 elif s > 0:
                     low, high = math.inf, -math.inf
-            assert (lo[i, k] <= hi[i, k]) == (low <= high)
-            if low <= high:
-                assert (lo[i, k], hi[i, k]) == pytest.approx((low, high), abs=1e-12)
-    assert np.any(lo <= hi) and np.any(lo > hi)  # some lines cross the jug's parts, some miss them
+            lo[i, k], hi[i, k] = low, high
+    return lo, hi
+
+
+@pytest.mark.parametrize("name, direction", [("water_jug", (0.6, -0.64, 0.48)), ("cd", (0.0, 0.0, -1.0))])
+def test_line_intervals_follow_their_definition_face_by_face(name, direction):
+    """Seeded lines with sphere radii through an object's convex parts: the jug's 3 (over a
+    thousand faces) along an oblique direction, the CD's 16 wedges straight down (their sides
+    parallel to the lines): each interval is, face by face, the largest entering bound and the
+    smallest leaving bound of −s/a (s = n·p + b − r, a = n·d), empty where a parallel face has
+    s > 0; and a cube crossed along its diagonal is entered at t = 0.5 and left at t = 1.5."""
+    obj = load_library_object(name)
+    centre = np.array([0.5, -0.3, 0.85])
+    parts = _part_planes(obj.convex_parts, yaw_rotation(0.4), centre)
+    rng = np.random.default_rng(3)
+    d = np.asarray(direction, dtype=float)
+    points = centre + rng.uniform(-0.12, 0.12, (60, 3)) * np.maximum(obj.extents, 0.05) / np.max(obj.extents)
+    radii = rng.uniform(0.0, 0.02, 60)
+    lo, hi = _line_intervals(parts, points, d, radii)
+    low, high = _intervals_face_by_face(parts, points, d, radii)
+    hit = low <= high
+    np.testing.assert_array_equal(lo <= hi, hit)
+    np.testing.assert_allclose(lo[hit], low[hit], atol=1e-12)
+    np.testing.assert_allclose(hi[hit], high[hit], atol=1e-12)
+    assert np.any(hit) and np.any(~hit)  # some lines cross the parts, some miss them
     cube = _part_planes([trimesh.creation.box((1.0, 1.0, 1.0))], np.eye(3), np.zeros(3))
     diagonal = np.ones(3) / math.sqrt(3.0)
     lo, hi = _line_intervals(cube, -diagonal[None] * math.sqrt(3.0), diagonal * math.sqrt(3.0))

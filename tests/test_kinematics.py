@@ -212,3 +212,69 @@ def test_distances_to_a_many_part_object_and_the_table_are_exact_within_their_bo
             assert query.table_penetration([geom]) == pytest.approx(depth, abs=1e-9)
             seen["in table"] += depth > 0
     assert min(seen.values()) > 0, seen
+
+
+def test_an_arm_reaches_no_farther_than_its_computed_reach_and_ik_is_not_tried_beyond(robot, box_scene, rng):
+    """The reach r is measured from the first joint's anchor b (the shoulder): 2000 random
+    configurations (another stream than `_arm_reach`'s) put the palm within r of b, and the
+    estimate lies within 5 mm of the best of them. A palm 1 cm beyond r + `REACH_MARGIN` fails at
+    once (no iterations, however many restarts) with that distance as its error; a reachable
+    target 1 mm within r still solves."""
+    ik = arm_ik(robot, "right")
+    assert ik.base_point == pytest.approx(SceneQuery(box_scene).shoulder_position("right"), abs=1e-9)
+    lo, hi = ik.limits[:, 0], ik.limits[:, 1]
+    distances = [float(np.linalg.norm(ik.fk(lo + (hi - lo) * rng.uniform(size=len(lo))).pos - ik.base_point)) for _ in range(2000)]
+    assert max(distances) <= ik.reach
+    assert ik.reach - max(distances) < 0.05
+    out = np.array([0.6, -0.6, -0.2]) / np.linalg.norm([0.6, -0.6, -0.2])
+    beyond = Pose(ik.base_point + (ik.reach + kinematics.REACH_MARGIN + 0.01) * out, np.eye(3))
+    result = ik.solve(beyond, restarts=8, rng=rng)
+    assert not result.success and result.iterations == 0
+    assert result.position_error == pytest.approx(0.01, abs=1e-12)
+    assert not ik.reaches(beyond.pos) and ik.reaches(beyond.pos - 0.0104 * out)
+    # the stretched arm found by the reach's own ascent, 1 mm short of it
+    stretched = max((lo + (hi - lo) * rng.uniform(size=len(lo)) for _ in range(500)),
+                    key=lambda q: np.linalg.norm(ik.fk(q).pos - ik.base_point))
+    target = ik.fk(stretched)
+    assert ik.solve(target, seed=stretched + 0.02).success
+
+
+def test_an_ik_step_is_minks_own_to_the_bit(robot, rng):
+    """`_ik_velocity` (mink's QP solved by daqp directly) gives `mink.solve_ik`'s step exactly, at
+    random configurations and targets, with the solver's tasks and joint limits."""
+    import mink
+
+    ik = arm_ik(robot, "right")
+    lo, hi = ik.limits[:, 0], ik.limits[:, 1]
+    tasks = [ik.frame_task, ik.posture_task]
+    for _ in range(10):
+        target = ik.fk(lo + (hi - lo) * rng.uniform(0.1, 0.9, size=len(lo)))
+        ik.configuration.update(ik._to_qpos(lo + (hi - lo) * rng.uniform(0.1, 0.9, size=len(lo))))
+        ik.frame_task.set_target(mink.SE3.from_rotation_and_translation(mink.SO3.from_matrix(target.rot), target.pos))
+        ik.posture_task.set_target(ik.configuration.q.copy())
+        theirs = mink.solve_ik(ik.configuration, tasks, 1.0, "daqp", damping=kinematics.IK_DAMPING, limits=ik.mink_limits)
+        ours = kinematics._ik_velocity(ik.configuration, tasks, ik.mink_limits)
+        np.testing.assert_array_equal(ours, theirs)
+
+
+def test_a_solver_holding_the_wrist_keeps_it_and_its_own_solve_cache(robot, rng):
+    """`ArmIK.holding`: solves move the held joints by at most ~1e-6 rad, and their results are not
+    remembered as the free solver's."""
+    ik = arm_ik(robot, "right")
+    wrist = robot.wrist_joints("right")
+    held_index = [i for i, n in enumerate(ik.joint_names) if n in wrist]
+    lo, hi = ik.limits[:, 0], ik.limits[:, 1]
+    q = lo + (hi - lo) * rng.uniform(0.3, 0.7, size=len(lo))
+    held = ik.holding(wrist, q)
+    moved = q.copy()
+    moved[: held_index[0]] += 0.05  # the arm joints only
+    target = ik.fk(moved)
+    cached = len(ik._solved)
+    result = held.solve(target, seed=q)
+    assert result.success
+    np.testing.assert_allclose(result.q[held_index], q[held_index], atol=2e-6)  # within the narrowed limits and the QP tolerance
+    assert len(ik._solved) == cached and held._solved is not ik._solved
+    tilted = ik.fk(q + np.where(np.isin(np.arange(len(q)), held_index), 0.1, 0.0))  # the wrist turned
+    arm_only = held.solve(tilted, seed=q)  # the redundant arm turns the palm instead
+    np.testing.assert_allclose(arm_only.q[held_index], q[held_index], atol=2e-6)
+    assert len(ik._solved) == cached

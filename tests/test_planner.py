@@ -518,3 +518,33 @@ def test_a_hand_that_cannot_rise_straight_up_after_a_slide_retreats_up_and_away(
     assert moved[2] == pytest.approx(0.06 / np.sqrt(2), abs=1e-3)
     assert moved[:2] @ outward == pytest.approx(0.06 / np.sqrt(2), abs=1e-3)
     assert not planner.query.in_collision()
+
+
+def test_a_slide_releases_by_lifting_the_pads_off_before_the_fingers_open(cd_planner, cd_plan):
+    """After the CD's drag the palm rises `lift_off` (1 cm) with its orientation kept while the
+    fingers go back to their contact values ("release"), and only then do the fingers open, the
+    arm still ("open fingers"): fingers that opened while they still pressed swept a held ruler
+    2.3 cm across the table (physics, Table 2 ruler pose 16)."""
+    from pregrasp.world.kinematics import SceneQuery, rotation_angle
+
+    query = SceneQuery(cd_planner.scene)
+    robot = cd_planner.robot
+    state = dict(cd_plan.initial_configuration)
+    names = [p.name for p in cd_plan.phases]
+    k = names.index("release")
+    assert names[k - 1] == "arrive at slide end" and names[k + 1] == "open fingers" and names[k + 2] == "retreat"
+    palms = []
+    for phase in cd_plan.phases[: k + 2]:
+        state.update(zip(phase.trajectory.joint_names, map(float, phase.trajectory.end)))
+        query.set_configuration(np.array([state[n] for n in cd_planner.scene.joint_names]))
+        palms.append(query.palm_pose("right"))
+    before, released, opened = palms[k - 1], palms[k], palms[k + 1]
+    rise = released.pos - before.pos
+    assert rise[2] == pytest.approx(cd_planner.config.lift_off, abs=2e-3)  # less the arm's press offset
+    assert np.linalg.norm(rise[:2]) < 2e-3
+    assert rotation_angle(released.rot, before.rot) < 0.01
+    np.testing.assert_allclose(opened.pos, released.pos, atol=1e-9)
+    arm = set(robot.ik_joints("right"))
+    trajectory = cd_plan.phases[k + 1].trajectory
+    moving = {n for n, a, b in zip(trajectory.joint_names, trajectory.positions[0], trajectory.end) if abs(a - b) > 1e-9}
+    assert moving and not moving & arm

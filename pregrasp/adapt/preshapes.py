@@ -95,7 +95,7 @@ class AdaptationConfig:
     weights: PreshapeWeights = PreshapeWeights()
     threshold: float = 5.0  # Q_p below this is not good enough (e.g. 2 contacts + satisfied C_S)
     contact_tolerance: float = 1e-3  # |d| of a touching pad, m
-    reach_radius: float = 1.10  # shoulder to palm, m: beyond it no IK is tried
+    reach_radius: float = 1.10  # shoulder to palm, m: beyond it, or beyond the arm's own reach (`ArmIK.reaches`), no IK is tried
     ik_restarts: int = 0  # random restarts rarely rescue a starting pose: its neighbours are tried anyway
     allowed_penetration: float = 2e-3  # non-pad hand parts inside the object, m
     new_pose_iterations: int = 3  # 2c: hand moves toward the fingertips' closest points
@@ -291,7 +291,7 @@ class PreshapeAdapter:
     def _place(self, hand: HandInput, pose: StartingPose, counts: dict[str, int]) -> tuple[np.ndarray, np.ndarray] | None:
         """Step 1 for one hand: reachable contact and start poses, free of collisions."""
         side = hand.side
-        if np.linalg.norm(pose.contact.pos - self.query.shoulder_position(side)) > self.config.reach_radius:
+        if np.linalg.norm(pose.contact.pos - self.query.shoulder_position(side)) > self.config.reach_radius or not self._ik[side].reaches(pose.contact.pos):
             counts["unreachable"] = counts.get("unreachable", 0) + 1
             return None
         self._set_hand(side, self.hand_template(hand))

@@ -272,9 +272,7 @@ def _line_intervals(parts: _Polytopes, points: np.ndarray, d: np.ndarray, radii:
     parallel = np.flatnonzero(np.abs(a) <= 1e-12)
     if len(parallel):
         s = points @ normals[parallel].T + (offsets[parallel][None, :] - r[:, None])
-        outside = np.zeros(lo.shape, dtype=bool)
-        for j, k in enumerate(owner[parallel]):
-            outside[:, k] |= s[:, j] > 0.0
+        outside = _reduce_by_part(np.maximum, s, owner[parallel], count, -math.inf) > 0.0
         lo, hi = np.where(outside, math.inf, lo), np.where(outside, -math.inf, hi)
     return lo, hi
 
@@ -801,7 +799,7 @@ class GraspSearch:
         """Collision-free arm poses of `side` with its palm at `palm` and at the approach (the
         grasp's arm pose none of `exclude`: solutions already tried), or None."""
         cfg = self.config
-        if np.linalg.norm(palm.pos - self.query.shoulder_position(side)) > cfg.reach_radius:
+        if np.linalg.norm(palm.pos - self.query.shoulder_position(side)) > cfg.reach_radius or not self._ik[side].reaches(palm.pos):
             self._reject("out of reach")
             return None
         approach = Pose(palm.pos + palm.rot[:, 1] * cfg.clearance, palm.rot)  # back along -r = +y_palm
