@@ -312,7 +312,8 @@ def _ik_velocity(configuration: mink.Configuration, tasks: Sequence, limits: Seq
     damping=IK_DAMPING, limits=limits)`): mink's QP (`mink.build_ik`) solved by daqp directly, as
     qpsolvers would pass it (inequalities only, lower bounds -1e30). The same step to the bit
     without the per-call limit check (the solver clips its seeds into the limits and mink's
-    limit keeps them there) and qpsolvers' wrapping, 45 % of an IK iteration's time. None when
+    limit keeps them there) and qpsolvers' wrapping: 0.80x the time of an IK solve (300 random
+    solves, 0.47 -> 0.38 s, the same iterations and joint values). None when
     daqp finds no solution (mink's `NoSolutionFound`)."""
     problem = mink.build_ik(configuration, tasks, 1.0, damping=IK_DAMPING, limits=limits)
     n = problem.q.size
