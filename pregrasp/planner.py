@@ -251,13 +251,16 @@ class Planner:
 
     # ------------------------------------------------------------------------------------------
     def plan(self, pose: TablePose, strategy: str = "pregrasp", seed: int = 0, start: np.ndarray | None = None,
-             in_place: bool = False, prefer: PreferredGrasp | None = None) -> Plan:
+             in_place: bool = False, prefer: PreferredGrasp | None = None, must_slide: bool = False) -> Plan:
         """Plan the acquisition of the object lying at `pose`. The robot starts at `start` (all
         scene joints, `scene.joint_names` order; default: its home configuration), e.g. where a
         closed-loop execution left it; the search itself always seeds from home. `in_place`
         (pre-grasp strategy): only the final grasp where the object lies, no slide (`_in_place`).
         `prefer`: a grasp each grasp search tries first, its type before the others (the
-        closed loop's re-planning: the grasp of the plan it executes)."""
+        closed loop's re-planning: the grasp of the plan it executes). `must_slide` (pre-grasp
+        strategy): no grasp where the object lies in a final region without a slide first (Fig.
+        7b): the closed loop's re-plan after a slide that ended outside its region (the judge's
+        reading, the object held) though the object came to rest inside one."""
         if strategy not in STRATEGIES:
             raise ValueError(f"unknown strategy {strategy!r} (known: {', '.join(STRATEGIES)})")
         started = time.perf_counter()
@@ -273,7 +276,7 @@ class Planner:
             elif in_place:
                 plan = self._in_place(pose, seed, started)
             else:
-                plan = self._pregrasp(pose, rng, seed, started)
+                plan = self._pregrasp(pose, rng, seed, started, must_slide)
         except PlanningFailure as failure:
             plan = self._failed(pose, strategy, seed, str(failure), started)
         finally:
@@ -344,7 +347,7 @@ class Planner:
             granted = Budgets(*(max(a, b) for a, b in zip(astuple(granted), astuple(self.caps))))
         self.caps = granted
 
-    def _pregrasp(self, pose: TablePose, rng: np.random.Generator, seed: int, started: float) -> Plan:
+    def _pregrasp(self, pose: TablePose, rng: np.random.Generator, seed: int, started: float, must_slide: bool = False) -> Plan:
         """The classified category's templates (`_with_category`); when they give no plan, the
         other categories' (`_categories`), each with its `fallback_shares` of the plan's budgets.
         Beyond the paper (its planner fails there): §7.2's remedy for a misclassified object,
@@ -364,7 +367,7 @@ class Planner:
             # give as the classified category, budgets allowing, whatever the ones before it drew
             attempt_rng = rng if k == 0 else np.random.default_rng(seed)
             try:
-                plan = self._with_category(category, pose, attempt_rng, seed, started, tried_in_place, reasons)
+                plan = self._with_category(category, pose, attempt_rng, seed, started, tried_in_place, reasons, must_slide)
             except PlanningFailure as failure:
                 plan = None
                 reasons.append(str(failure))
@@ -386,15 +389,15 @@ class Planner:
         raise PlanningFailure("; ".join(f for f in failures if f) or "no plan")
 
     def _with_category(self, category: ObjectCategory, pose: TablePose, rng: np.random.Generator, seed: int, started: float,
-                       tried_in_place: set[str], failures: list[str]) -> Plan | None:
+                       tried_in_place: set[str], failures: list[str], must_slide: bool = False) -> Plan | None:
         """The paper's planner with one category's templates (module docstring, steps 2–4), then
         its grasp types where the object lies: a plan, or None with the reasons in `failures`.
         `tried_in_place` holds the grasp types already searched at `pose` (searched again there they
         fail again) and gains this category's."""
         regions = self._timed("pregrasp", self._regions, category, pose)
-        # Fig. 7b: the object already lies in a final region: grasp it where it is.
+        # Fig. 7b: the object already lies in a final region: grasp it where it is (unless it must slide).
         for name, bounds in regions.items():
-            if bounds.contains(pose.x, pose.y):
+            if bounds.contains(pose.x, pose.y) and not must_slide:
                 region = self.db.manipulations[name].final_region
                 types = {g.name: g for p in category.preshapes for g in self.db.final_grasp_types(p, region)}
                 tried_in_place.update(types)

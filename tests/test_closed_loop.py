@@ -214,3 +214,46 @@ def test_an_object_lying_where_the_plan_put_it_is_not_re_planned(tin, monkeypatc
     assert landed_as_planned(TablePose(0.5, 0.0, math.pi - 0.01), TablePose(0.5015, 0.001, -math.pi + 0.02))
     assert not landed_as_planned(TablePose(0.5, 0.0, 0.0), TablePose(0.5025, 0.0, 0.0))
     assert not landed_as_planned(TablePose(0.5, 0.0, 0.0), TablePose(0.5, 0.0, math.radians(2.5)))
+
+
+def test_a_slide_judged_outside_its_region_is_followed_by_another_though_the_object_rests_inside(tin, monkeypatch):
+    """The tin's plan with its final region moved so that the slide's end (the judge's reading)
+    lies outside it, and the tin put back where the plan put it (without the region's move it
+    would not be re-planned, previous test): the closed loop re-plans with `must_slide`, the
+    re-plan slides again (the tin rests in the body-centre region, where a plain re-plan would
+    grasp it in place), and the judge reads that new slide against its own region."""
+    from dataclasses import replace
+
+    scene, planner, plan = tin
+    landed = scene.object_pose_qpos(plan.final_pose)
+    region = plan.final_region
+    moved = {**region, "y_min": plan.final_pose.y + 0.05, "y_max": plan.final_pose.y + 0.30}  # the tin's centre lies 5 cm off it
+    calls = []
+    original = planner.plan
+
+    def recording(pose, *args, **kwargs):
+        calls.append(kwargs.get("must_slide", False))
+        return original(pose, *args, **kwargs)
+
+    def put_back(data: mujoco.MjData) -> None:
+        data.qpos[scene.object_qpos] = landed
+        data.qvel[:] = 0.0
+
+    monkeypatch.setattr(planner, "plan", recording)
+    result = execute_closed_loop(scene, replace(plan, final_region=moved), planner, disturbance=False, nudge=put_back)
+    assert calls[0] is True
+    replanned = result.replans[0]
+    assert replanned.success and replanned.slid, replanned.failure
+    assert "slide" in [p.kind for p in result.record.phases[len(plan.phases):]]
+
+
+def test_a_box_in_its_region_that_must_slide_is_slid():
+    """`Planner.plan(must_slide=True)` skips Fig. 7b's grasp in place for a box lying in its final
+    region (the planner's own test: not slid without it)."""
+    scene = scene_for(load_library_object("cookie_tin"))
+    planner = Planner(scene, load_database())
+    pose = TablePose(0.55, -0.02, 0.0)  # in front of the body centre
+    category = planner._category()
+    assert any(b.contains(pose.x, pose.y) for b in planner._regions(category, pose).values())
+    plan = planner.plan(pose, "pregrasp", seed=0, must_slide=True)
+    assert plan.success and plan.slid, plan.failure

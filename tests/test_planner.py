@@ -154,7 +154,7 @@ def test_when_its_own_templates_fail_the_object_is_grasped_where_it_lies_before_
     any other category's templates are tried: a stapler in front of the body is grasped there."""
     attempts = []
 
-    def fails(self, category, pose, rng, seed, started, tried_in_place, failures):
+    def fails(self, category, pose, rng, seed, started, tried_in_place, failures, must_slide=False):
         attempts.append(category.name)
         failures.append("made to fail")
         return None

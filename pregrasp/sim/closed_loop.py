@@ -9,7 +9,13 @@ bat released from its drag was still rolling and the grasp closed 1.5 cm from wh
 stopped), takes the object's actual pose from the simulation (as the paper's robot took it
 from its vision system) and asks the planner for a new plan from that pose and the robot's
 current configuration: another slide if the object is not in a final region, else the final
-grasp (Fig. 7b). After the plan's last slide, an object lying where the plan put it (within
+grasp (Fig. 7b) — unless the slide just made ended outside its final region as the judge reads
+it (the object's centre at the end of the slide phases, still held), though the object then came
+to rest inside one: the re-plan must slide it again (`Planner.plan(must_slide=True)`), since a
+grasp without a new slide leaves that slide judged outside (a CD at Table 2 pose 5 ended its slide
+at x 0.33327 m, 0.27 mm beyond the edge band's 0.33300, came to rest just inside, was grasped
+there, lifted and held, and failed the judge; re-planned with a slide first, it was slid 2.2 cm
+deeper into the band, grasped and confirmed). After the plan's last slide, an object lying where the plan put it (within
 `LANDED_AS_PLANNED_M` and `LANDED_AS_PLANNED_RAD`: where the planner's physics left it and
 checked the plan's grasp) is not re-planned: the plan goes on. Each re-plan tries the grasp of the plan being executed first
 (`planned_grasp`, `Planner.plan(prefer=...)`): the object lies within a few mm of where that
@@ -114,6 +120,7 @@ def execute_closed_loop(scene: Scene, plan: Plan, planner: Planner, disturbance:
     query = SceneQuery(scene)  # for `planned_grasp`
     current = plan  # the plan being executed
     retreats = 0  # its retreats done
+    slide_end: list[np.ndarray] = []  # the object's centre at the end of the last slide phase (the judge's reading)
 
     def rest_then_rest_of(plan_now: Plan, command: np.ndarray) -> list[Phase]:
         """A rest with every joint held at its command, then `plan_now`'s phases after its
@@ -126,6 +133,8 @@ def execute_closed_loop(scene: Scene, plan: Plan, planner: Planner, disturbance:
 
     def after_phase(record: PhaseRecord, data: mujoco.MjData, command: np.ndarray):
         nonlocal region, current, retreats
+        if record.kind == "slide":
+            slide_end[:] = [record.object_final[:2]]
         if record.kind == "retreat":
             retreats += 1
             if nudge is not None:
@@ -138,7 +147,9 @@ def execute_closed_loop(scene: Scene, plan: Plan, planner: Planner, disturbance:
             notes.append("after a slide the object is tilted: the rest of the plan goes on unchanged")
             return None
         slides_left = sum(p.kind == "retreat" for p in current.phases) - retreats  # each slide ends in a retreat
-        if slides_left <= 0 and current.final_pose is not None and landed_as_planned(pose, current.final_pose):
+        ended_outside = region is not None and bool(slide_end) and not Rectangle(**region)(slide_end[0])
+        if (slides_left <= 0 and not ended_outside and current.final_pose is not None
+                and landed_as_planned(pose, current.final_pose)):
             notes.append(f"after the slide the object lies where the plan put it ({pose.x:.3f}, {pose.y:.3f}, {pose.yaw:.2f}): "
                          "the plan goes on")
             return None
@@ -153,7 +164,7 @@ def execute_closed_loop(scene: Scene, plan: Plan, planner: Planner, disturbance:
                              "the whole plan is re-planned")
                 new = None
         if new is None:
-            new = planner.plan(pose, plan.strategy, plan.seed, start=start, prefer=prefer)
+            new = planner.plan(pose, plan.strategy, plan.seed, start=start, prefer=prefer, must_slide=ended_outside)
         replans.append(new)
         if not new.success:
             notes.append(f"re-planned from ({pose.x:.3f}, {pose.y:.3f}, {pose.yaw:.2f}): failed ({new.failure[:200]}); "
