@@ -247,9 +247,9 @@ def test_a_slide_judged_outside_its_region_is_followed_by_another_though_the_obj
     assert "slide" in [p.kind for p in result.record.phases[len(plan.phases):]]
 
 
-def test_a_box_in_its_region_that_must_slide_is_slid():
-    """`Planner.plan(must_slide=True)` skips Fig. 7b's grasp in place for a box lying in its final
-    region (the planner's own test: not slid without it)."""
+def test_a_tin_in_its_region_that_must_slide_is_slid():
+    """`Planner.plan(must_slide=True)` skips Fig. 7b's grasp in place for a cookie tin lying in a
+    final region (in front of the body centre), and slides it."""
     scene = scene_for(load_library_object("cookie_tin"))
     planner = Planner(scene, load_database())
     pose = TablePose(0.55, -0.02, 0.0)  # in front of the body centre
