@@ -120,7 +120,7 @@ def execute_closed_loop(scene: Scene, plan: Plan, planner: Planner, disturbance:
     query = SceneQuery(scene)  # for `planned_grasp`
     current = plan  # the plan being executed
     retreats = 0  # its retreats done
-    slide_end: list[np.ndarray] = []  # the object's centre at the end of the last slide phase (the judge's reading)
+    slide_end: np.ndarray | None = None  # the object's centre at the end of the last slide phase (the judge's reading)
 
     def rest_then_rest_of(plan_now: Plan, command: np.ndarray) -> list[Phase]:
         """A rest with every joint held at its command, then `plan_now`'s phases after its
@@ -132,9 +132,9 @@ def execute_closed_loop(scene: Scene, plan: Plan, planner: Planner, disturbance:
         return [Phase("rest after slide", REST_KIND, rest, phases[at].side), *phases[at + 1:]]
 
     def after_phase(record: PhaseRecord, data: mujoco.MjData, command: np.ndarray):
-        nonlocal region, current, retreats
+        nonlocal region, current, retreats, slide_end
         if record.kind == "slide":
-            slide_end[:] = [record.object_final[:2]]
+            slide_end = record.object_final[:2]
         if record.kind == "retreat":
             retreats += 1
             if nudge is not None:
@@ -147,7 +147,7 @@ def execute_closed_loop(scene: Scene, plan: Plan, planner: Planner, disturbance:
             notes.append("after a slide the object is tilted: the rest of the plan goes on unchanged")
             return None
         slides_left = sum(p.kind == "retreat" for p in current.phases) - retreats  # each slide ends in a retreat
-        ended_outside = region is not None and bool(slide_end) and not Rectangle(**region)(slide_end[0])
+        ended_outside = region is not None and slide_end is not None and not Rectangle(**region)(slide_end)
         if (slides_left <= 0 and not ended_outside and current.final_pose is not None
                 and landed_as_planned(pose, current.final_pose)):
             notes.append(f"after the slide the object lies where the plan put it ({pose.x:.3f}, {pose.y:.3f}, {pose.yaw:.2f}): "

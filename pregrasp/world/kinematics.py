@@ -122,7 +122,7 @@ class ArmIK:
         self.mink_limits = [mink.ConfigurationLimit(m)]
         home = robot.home(side)
         self.home = np.array([home[n] for n in self.joint_names])
-        self.base_point, self.reach = _arm_reach(m, self._qpos_index, self.limits, m.body(self.palm_body).id, self.joint_names[0])
+        self.base_point, self.reach = _arm_reach(m, self.joint_names, self.limits, m.body(self.palm_body).id)
 
     def holding(self, joints: Collection[str], q: np.ndarray) -> ArmIK:
         """A copy of this solver with `joints` held at their values in `q` (IK joint order): their
@@ -257,7 +257,7 @@ REACH_MARGIN = 0.01
 at which IK is no longer tried."""
 
 
-def _arm_reach(model: mujoco.MjModel, qpos_index: np.ndarray, limits: np.ndarray, palm: int, first_joint: str,
+def _arm_reach(model: mujoco.MjModel, joints: Sequence[str], limits: np.ndarray, palm: int,
                starts: int = 8, samples: int = 1000) -> tuple[np.ndarray, float]:
     """(b, r): the anchor b of the chain's first joint (fixed: every joint moves what lies beyond
     it) and the largest distance r = max_q |p(q) − b| of the palm origin p from it within the
@@ -266,39 +266,36 @@ def _arm_reach(model: mujoco.MjModel, qpos_index: np.ndarray, limits: np.ndarray
     of the true maximum (within 1 mm of it on the Panda arm with the Shadow wrist: 0.8895 m from
     100 000 samples, the ascent finds more); `REACH_MARGIN` covers the rest."""
     data = mujoco.MjData(model)
-    base = None
+    ids = [model.joint(n).id for n in joints]
+    qpos, dofs = model.jnt_qposadr[ids], model.jnt_dofadr[ids]
+    mujoco.mj_kinematics(model, data)
+    base = data.xanchor[ids[0]].copy()
     jac = np.zeros((3, model.nv))
-    dofs = np.array([model.jnt_dofadr[model.jnt_qposadr.tolist().index(a)] for a in qpos_index])
 
     def distance(q: np.ndarray) -> float:
-        data.qpos[qpos_index] = q
+        """|p(q) − b|, leaving `data` at q."""
+        data.qpos[qpos] = q
         mujoco.mj_kinematics(model, data)
         return float(np.linalg.norm(data.xpos[palm] - base))
 
-    data.qpos[:] = 0.0
-    mujoco.mj_kinematics(model, data)
-    base = data.xanchor[model.joint(first_joint).id].copy()
-    rng = np.random.default_rng(0)
     lo, hi = limits[:, 0], limits[:, 1]
-    configurations = lo + (hi - lo) * rng.uniform(size=(samples, len(lo)))
+    configurations = lo + (hi - lo) * np.random.default_rng(0).uniform(size=(samples, len(lo)))
     reach = np.array([distance(q) for q in configurations])
     best = float(reach.max())
     for q in configurations[np.argsort(reach)[-starts:]]:
-        step = 0.2
-        current = distance(q)
+        step, current = 0.2, distance(q)
         for _ in range(100):
             mujoco.mj_comPos(model, data)
             mujoco.mj_jacBody(model, data, jac, None, palm)
-            gradient = (data.xpos[palm] - base) @ jac[:, dofs] / max(current, 1e-9)
-            trial = np.clip(q + step * gradient, lo, hi)
+            trial = np.clip(q + step * ((data.xpos[palm] - base) @ jac[:, dofs] / max(current, 1e-9)), lo, hi)
             value = distance(trial)
             if value > current:
                 q, current = trial, value
-            else:
-                step *= 0.5
-                distance(q)
-                if step < 1e-6:
-                    break
+                continue
+            step *= 0.5
+            if step < 1e-6:
+                break
+            distance(q)  # back at q for its Jacobian
         best = max(best, current)
     return base, best
 
