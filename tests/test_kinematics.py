@@ -240,21 +240,28 @@ def test_an_arm_reaches_no_farther_than_its_computed_reach_and_ik_is_not_tried_b
 
 
 def test_an_ik_step_is_minks_own_to_the_bit(robot, rng):
-    """`_ik_velocity` (mink's QP solved by daqp directly) gives `mink.solve_ik`'s step exactly, at
-    random configurations and targets, with the solver's tasks and joint limits."""
+    """`_IKStep` (mink's QP assembled once per step, solved by daqp directly) gives
+    `mink.solve_ik`'s step exactly, at random configurations, targets and posture targets, with
+    the solver's tasks and joint limits, and with a held wrist's narrowed limits."""
     import mink
 
     ik = arm_ik(robot, "right")
     lo, hi = ik.limits[:, 0], ik.limits[:, 1]
     tasks = [ik.frame_task, ik.posture_task]
-    for _ in range(10):
-        target = ik.fk(lo + (hi - lo) * rng.uniform(0.1, 0.9, size=len(lo)))
-        ik.configuration.update(ik._to_qpos(lo + (hi - lo) * rng.uniform(0.1, 0.9, size=len(lo))))
-        ik.frame_task.set_target(mink.SE3.from_rotation_and_translation(mink.SO3.from_matrix(target.rot), target.pos))
-        ik.posture_task.set_target(ik.configuration.q.copy())
-        theirs = mink.solve_ik(ik.configuration, tasks, 1.0, "daqp", damping=kinematics.IK_DAMPING, limits=ik.mink_limits)
-        ours = kinematics._ik_velocity(ik.configuration, tasks, ik.mink_limits)
-        np.testing.assert_array_equal(ours, theirs)
+    held = ik.holding(robot.wrist_joints("right"), lo + (hi - lo) * rng.uniform(0.3, 0.7, size=len(lo)))
+    for solver in (ik, held):
+        for _ in range(10):
+            target = ik.fk(lo + (hi - lo) * rng.uniform(0.1, 0.9, size=len(lo)))
+            ik.configuration.update(ik._to_qpos(lo + (hi - lo) * rng.uniform(0.1, 0.9, size=len(lo))))
+            ik.frame_task.set_target(mink.SE3.from_rotation_and_translation(mink.SO3.from_matrix(target.rot), target.pos))
+            ik.posture_task.set_target(ik.configuration.q + rng.normal(0.0, 0.2, size=len(lo)))  # a posture error too
+            theirs = mink.solve_ik(ik.configuration, tasks, 1.0, "daqp", damping=kinematics.IK_DAMPING, limits=solver.mink_limits,
+                                   safety_break=False)
+            ours = solver._step(ik.configuration)
+            np.testing.assert_array_equal(ours, theirs)
+    with pytest.raises(ValueError, match="hinge and slide joints only"):
+        kinematics._IKStep(mujoco.MjModel.from_xml_string("<mujoco><worldbody><body><freejoint/><geom size='.1'/></body></worldbody></mujoco>"),
+                           ik.frame_task, ik.posture_task, ik.mink_limits[0])
 
 
 def test_a_solver_holding_the_wrist_keeps_it_and_its_own_solve_cache(robot, rng):

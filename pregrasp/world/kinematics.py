@@ -120,6 +120,7 @@ class ArmIK:
         self.frame_task = mink.FrameTask(self.palm_body, "body", position_cost=1.0, orientation_cost=0.3, lm_damping=1e-3)
         self.posture_task = mink.PostureTask(m, cost=1e-3)
         self.mink_limits = [mink.ConfigurationLimit(m)]
+        self._step = _IKStep(m, self.frame_task, self.posture_task, self.mink_limits[0])
         home = robot.home(side)
         self.home = np.array([home[n] for n in self.joint_names])
         self.base_point, self.reach = _arm_reach(m, self.joint_names, self.limits, m.body(self.palm_body).id)
@@ -139,6 +140,7 @@ class ArmIK:
                 held.lower[adr], held.upper[adr] = limits[i]
         solver.limits = limits
         solver.mink_limits = [held]
+        solver._step = _IKStep(self.model, self.frame_task, self.posture_task, held)
         solver._solved = OrderedDict()
         return solver
 
@@ -227,7 +229,6 @@ class ArmIK:
         configuration.update(self._to_qpos(q))
         self.frame_task.set_target(mink.SE3.from_rotation_and_translation(mink.SO3.from_matrix(target.rot), target.pos))
         self.posture_task.set_target(configuration.q.copy())
-        tasks = [self.frame_task, self.posture_task]
         body = self.model.body(self.palm_body).id
         data = configuration.data
         pos_err = rot_err = np.inf
@@ -242,7 +243,7 @@ class ArmIK:
             history.append(pos_err + 0.1 * rot_err)
             if len(history) > 8 and history[-1] > 0.98 * history[-6] and pos_err > 20 * pos_tol:
                 break
-            velocity = _ik_velocity(configuration, tasks, self.mink_limits)
+            velocity = self._step(configuration)
             if velocity is None:
                 break
             configuration.integrate_inplace(velocity, 1.0)
@@ -304,19 +305,54 @@ IK_DAMPING = 1e-4
 """Levenberg–Marquardt damping of every IK step (mink's `damping`)."""
 
 
-def _ik_velocity(configuration: mink.Configuration, tasks: Sequence, limits: Sequence) -> np.ndarray | None:
-    """One step of mink's differential IK (`mink.solve_ik(configuration, tasks, 1.0, "daqp",
-    damping=IK_DAMPING, limits=limits)`): mink's QP (`mink.build_ik`) solved by daqp directly, as
-    qpsolvers would pass it (inequalities only, lower bounds -1e30). The same step to the bit
-    without the per-call limit check (the solver clips its seeds into the limits and mink's
-    limit keeps them there) and qpsolvers' wrapping: 0.80x the time of an IK solve (300 random
-    solves, 0.47 -> 0.38 s, the same iterations and joint values). None when
-    daqp finds no solution (mink's `NoSolutionFound`)."""
-    problem = mink.build_ik(configuration, tasks, 1.0, damping=IK_DAMPING, limits=limits)
-    n = problem.q.size
-    G, h = (problem.G, problem.h) if problem.G is not None else (np.zeros((0, n)), np.zeros(0))
-    x, _, exitflag, _ = daqp.solve(problem.P, problem.q, G, h, np.full(len(h), -1e30), np.zeros(len(h), dtype=ctypes.c_int))
-    return x if exitflag > 0 else None
+class _IKStep:
+    """One step of mink's differential IK for `ArmIK`'s tasks (a frame task on the palm, a
+    posture task) and one `mink.ConfigurationLimit`, i.e. `mink.solve_ik(configuration, [frame,
+    posture], 1.0, "daqp", damping=IK_DAMPING, limits=[limit])`: the QP
+
+        min ½ Δqᵀ H Δq + cᵀ Δq  s.t.  G Δq ≤ h,   W = [W_frame; W_posture],  H = WᵀW + (λ + μ) I,
+        c = −[e_frame; e_posture]ᵀ W,  G = [P; −P],  h = [γ (q_max − q); γ (q − q_min)]
+
+    assembled with mink's own arithmetic, operation for operation (the same step to the bit,
+    tested), and solved by daqp as qpsolvers would pass it (inequalities only, lower bounds
+    −1e30). The frame task's weighted residual is mink's (`compute_qp_residual`); what does not
+    change between steps is computed once: the posture task's weighted Jacobian diag(cost) and
+    the limit's rows P. For chains of hinge and slide joints only (q ⊖ q' = q − q' exactly, as
+    `mj_differentiatePos` with dt 1 computes it), which the IK models are. Skipping mink's
+    generic assembly, the per-call limit check and qpsolvers' wrapping: 0.4x the time of
+    `mink.solve_ik` per step (`benchmarks/kinematics.py`)."""
+
+    def __init__(self, model: mujoco.MjModel, frame_task: mink.FrameTask, posture_task: mink.PostureTask,
+                 limit: mink.ConfigurationLimit):
+        hinge_or_slide = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
+        if model.nq != model.nv or any(int(model.jnt_type[j]) not in hinge_or_slide for j in range(model.njnt)):
+            raise ValueError("_IKStep: the IK chain must have hinge and slide joints only")
+        if posture_task._v_ids is not None or len(limit._ball_qposadr):
+            raise ValueError("_IKStep: no posture-free joints or ball joints")
+        self.frame_task, self.posture_task, self.limit = frame_task, posture_task, limit
+        self.nv = model.nv
+        self._posture_jacobian = posture_task.cost[:, None] * np.eye(model.nv)
+        projection = limit.projection_matrix if limit.projection_matrix is not None else np.zeros((0, model.nv))
+        self._G = np.vstack([projection, -projection])
+        self._lower_bounds = np.full(len(self._G), -1e30)
+        self._sense = np.zeros(len(self._G), dtype=ctypes.c_int)
+
+    def __call__(self, configuration: mink.Configuration) -> np.ndarray | None:
+        """Δq for the configuration's current joint values, or None when daqp finds no solution
+        (mink's `NoSolutionFound`)."""
+        nv = self.nv
+        frame_jacobian, frame_error, frame_mu = self.frame_task.compute_qp_residual(configuration)
+        posture, q = self.posture_task, configuration.data.qpos
+        posture_error = posture.cost * (-posture.gain * (q - posture.target_q))
+        posture_mu = posture.lm_damping * float(posture_error @ posture_error)
+        W = np.vstack([frame_jacobian, self._posture_jacobian])
+        H = W.T @ W
+        c = -(np.concatenate([frame_error, posture_error]) @ W)
+        H.flat[:: nv + 1] += IK_DAMPING + (0.0 + frame_mu + posture_mu)
+        limit = self.limit
+        h = np.hstack([limit.gain * (limit.upper - q)[limit.indices], limit.gain * (q - limit.lower)[limit.indices]])
+        x, _, exitflag, _ = daqp.solve(H, c, self._G, h, self._lower_bounds, self._sense)
+        return x if exitflag > 0 else None
 
 
 @functools.lru_cache(maxsize=8)
