@@ -320,6 +320,16 @@ def test_resume_refuses_trials_run_with_other_settings(tmp_path):
         run_bench(other, out, resume=True, runner=LocalRunner(1, bench_fakes.fake_trial))
 
 
+def test_a_kinematic_trial_names_its_setting_and_round_trips():
+    """`--kinematic` trials carry the setting (so a resume never mixes them with checked ones);
+    default trials keep the settings files from before the option have."""
+    default, = fake_specs(1)
+    kinematic = TrialSpec(**{**default.__dict__, "kinematic": True})
+    assert "kinematic" not in default.settings() and kinematic.settings()["kinematic"] is True
+    assert TrialSpec.from_dict(kinematic.to_dict()) == kinematic
+    assert TrialSpec.from_dict({k: v for k, v in default.to_dict().items() if k != "kinematic"}) == default
+
+
 def test_progress_lines_and_bar():
     stream = io.StringIO()
     progress = Progress(stream=stream, tty=False)

@@ -270,6 +270,23 @@ def test_plan_command_out_of_reach_is_a_failed_plan(capsys):
     assert payload["success"] is False and "no reachable starting pose" in payload["failure"]
 
 
+def test_plan_command_kinematic_plans_without_physics(tmp_path, capsys, monkeypatch):
+    """`--kinematic` plans the CD mid-table by kinematics alone (the paper's planner): slid and
+    grasped, and nothing executed in physics while planning."""
+    from pregrasp import planner as planner_module
+
+    def no_physics(*args, **kwargs):
+        raise AssertionError("executed in physics")
+
+    monkeypatch.setattr(planner_module, "execute", no_physics)
+    out = tmp_path / "kinematic.json"
+    code = main(["plan", "cd", "--pose", "0.75", "-0.35", "0.4", "--kinematic", "--out", str(out), "--json"])
+    payload = json.loads(capsys.readouterr().out)
+    assert code == 0 and payload["success"] and payload["slid"], payload["failure"]
+    stats = Plan.load(out).stats
+    assert "physics_checks" not in stats and "physics_slides" not in stats
+
+
 def test_plan_command_bad_input(capsys):
     assert main(["plan", "cd", "--pose", "0.1", "0", "0"]) == 2
     assert "leaves the table top" in capsys.readouterr().err

@@ -69,7 +69,8 @@ TABLE_SPECS: dict[int, TableSpec] = {
 
 
 def trial_specs(table: TableSpec, objects: Sequence[str], poses: int, seed: int, budget_s: float, physics: bool = True,
-                closed_loop: bool = True, pose_lists: Mapping[str, Sequence[TablePose]] | None = None) -> list[TrialSpec]:
+                closed_loop: bool = True, pose_lists: Mapping[str, Sequence[TablePose]] | None = None,
+                kinematic: bool = False) -> list[TrialSpec]:
     """Every trial of a run, object by object, pose by pose, arm by arm (§6.1: every planner sees
     the same `poses` seeded poses of each object). The main arms of Table 4 plan under its
     scaled time cap; every other arm under `budget_s`."""
@@ -87,5 +88,5 @@ def trial_specs(table: TableSpec, objects: Sequence[str], poses: int, seed: int,
             for arm in table.arms:
                 budget = table.time_cap_s if (table.time_cap_s is not None and not arm.reference) else budget_s
                 specs.append(TrialSpec(table.number, arm.variant, arm.strategy, name, index, (pose.x, pose.y, pose.yaw), seed,
-                                       float(budget), physics, closed_loop))
+                                       float(budget), physics, closed_loop, kinematic))
     return specs

@@ -42,6 +42,7 @@ class TrialSpec:
     budget_s: float  # the planner's wall-clock safety net (PlannerConfig.time_budget_s)
     physics: bool = True  # execute found plans in physics (with the 10 x weight disturbance test)
     closed_loop: bool = True  # re-plan after each slide from the object's actual pose (§6.5), else open loop
+    kinematic: bool = False  # plan by kinematics alone (`PlannerConfig.physics_check` off), as the paper
 
     @property
     def plan_seed(self) -> int:
@@ -54,7 +55,8 @@ class TrialSpec:
 
     def settings(self) -> dict[str, Any]:
         """Settings a finished trial must share with a resumed run to be reused."""
-        return {"budget_s": self.budget_s, "physics": self.physics, "closed_loop": self.closed_loop}
+        settings = {"budget_s": self.budget_s, "physics": self.physics, "closed_loop": self.closed_loop}
+        return {**settings, "kinematic": True} if self.kinematic else settings  # files from before the option stay reusable
 
     def to_dict(self) -> dict[str, Any]:
         data = asdict(self)
@@ -65,7 +67,8 @@ class TrialSpec:
     def from_dict(data: Mapping[str, Any]) -> TrialSpec:
         return TrialSpec(int(data["table"]), str(data["variant"]), str(data["strategy"]), str(data["object"]),
                          int(data["pose_index"]), tuple(float(v) for v in data["pose"]),  # type: ignore[arg-type]
-                         int(data["seed"]), float(data["budget_s"]), bool(data["physics"]), bool(data.get("closed_loop", True)))
+                         int(data["seed"]), float(data["budget_s"]), bool(data["physics"]), bool(data.get("closed_loop", True)),
+                         bool(data.get("kinematic", False)))
 
 
 def trial_key(variant: str, strategy: str, obj: str, pose_index: int, seed: int) -> tuple[str, str, str, int, int]:
@@ -88,7 +91,7 @@ class TrialContext:
     """Per-worker cache of scenes, databases and planners (built once, reused by every trial)."""
 
     def __init__(self) -> None:
-        self._planners: dict[tuple[str, str, float], Any] = {}
+        self._planners: dict[tuple[str, str, float, bool], Any] = {}
         self._databases: dict[str, Any] = {}
 
     def scene(self, name: str):
@@ -104,12 +107,13 @@ class TrialContext:
             self._databases[variant] = load_database(variant=variant)
         return self._databases[variant]
 
-    def planner(self, name: str, variant: str, budget_s: float):
-        key = (name, variant, float(budget_s))
+    def planner(self, name: str, variant: str, budget_s: float, kinematic: bool = False):
+        key = (name, variant, float(budget_s), bool(kinematic))
         if key not in self._planners:
             from pregrasp.planner import Planner, PlannerConfig
 
-            self._planners[key] = Planner(self.scene(name), self.database(variant), PlannerConfig(time_budget_s=budget_s))
+            config = PlannerConfig(time_budget_s=budget_s, physics_check=not kinematic)
+            self._planners[key] = Planner(self.scene(name), self.database(variant), config)
         return self._planners[key]
 
 
@@ -166,7 +170,7 @@ def run_trial(spec: TrialSpec, context: TrialContext) -> dict[str, Any]:
     from pregrasp.world.scene import TablePose
 
     started = time.perf_counter()
-    planner = context.planner(spec.object, spec.variant, spec.budget_s)
+    planner = context.planner(spec.object, spec.variant, spec.budget_s, spec.kinematic)
     plan = planner.plan(TablePose(*spec.pose), spec.strategy, spec.plan_seed)
     plan_dict = plan.to_dict()
     record = {

@@ -41,6 +41,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     parser.add_argument("--no-physics", action="store_true", help="plan only: do not execute plans in physics (no physics counts)")
     parser.add_argument("--open-loop", action="store_true",
                         help="execute plans as planned (default: closed loop, re-planning after each slide from the object's actual pose, §6.5)")
+    parser.add_argument("--kinematic", action="store_true",
+                        help="every planner plans by kinematics alone, as the paper's: no slide or grasp checked in physics while planning")
     parser.add_argument("--no-reference", action="store_true", help="Tables 4, 5: skip the categories-database reference runs (no ratios of ours)")
     parser.add_argument("--budget", type=positive_seconds, default=PlannerConfig().time_budget_s, metavar="S",
                         help=f"planner wall-clock safety net per plan, s (default {PlannerConfig().time_budget_s:g})")
@@ -116,6 +118,8 @@ def command_line(args: argparse.Namespace, objects: list[str]) -> str:
         parts.append("--no-physics")
     if args.open_loop:
         parts.append("--open-loop")
+    if args.kinematic:
+        parts.append("--kinematic")
     if args.no_reference:
         parts.append("--no-reference")
     parts += ["--out", Path(args.out).name]
@@ -161,7 +165,8 @@ def execute(args: argparse.Namespace, trial_fn: Callable[..., dict[str, Any]] | 
               else LocalRunner(workers, trial_fn, timeout))
     print(f"pregrasp bench: Table {table.number}, {len(objects)} objects x {args.poses} poses x {len(table.arms)} planners; "
           f"sampling poses ...", file=sys.stderr)
-    specs = trial_specs(table, objects, args.poses, args.seed, args.budget, physics=not args.no_physics, closed_loop=not args.open_loop)
+    specs = trial_specs(table, objects, args.poses, args.seed, args.budget, physics=not args.no_physics, closed_loop=not args.open_loop,
+                        kinematic=args.kinematic)
     progress = Progress(stream=sys.stderr)
     try:
         outcome = run_bench(specs, outputs.results, resume=args.resume, runner=runner, progress=progress)
@@ -181,10 +186,12 @@ def execute(args: argparse.Namespace, trial_fn: Callable[..., dict[str, Any]] | 
                      f"({OUR_TABLE2_MEAN_PLAN_S:g} s / {PAPER_TABLE2_MEAN_PLAN_S:g} s) to {table.time_cap_s:g} s per plan")
     if args.no_physics:
         notes.append("--no-physics: plans were not executed; physics counts are 0")
+    if args.kinematic:
+        notes.append("--kinematic: plans by kinematics alone (the paper's planner): no slide or grasp was checked in physics while planning")
     if args.table == 5:
         notes.append("our direct planner uses no classification, so its Table 5 row repeats Table 2's by construction")
     settings = {"command": command_line(args, objects), "budget_s": args.budget, "time_cap_s": table.time_cap_s,
-                "physics": not args.no_physics, "closed_loop": not args.open_loop, "trial_timeout_s": args.trial_timeout, "notes": notes,
+                "physics": not args.no_physics, "closed_loop": not args.open_loop, "kinematic": args.kinematic, "trial_timeout_s": args.trial_timeout, "notes": notes,
                 "machine": machine_info(workers if not args.ray else (args.workers or 0), args.ray),
                 "results_file": outputs.results.name, "reused_trials": outcome.reused, "ran_trials": outcome.ran,
                 "ignored_lines": outcome.ignored}

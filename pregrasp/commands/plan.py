@@ -26,6 +26,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     parser.add_argument("--variant", choices=VARIANTS, default="categories", help="template database variant (§7.1, §7.2)")
     parser.add_argument("--budget", type=positive_seconds, default=PlannerConfig().time_budget_s, metavar="S",
                         help="wall-clock safety net for the whole plan, s (plans cut by it are not repeatable)")
+    parser.add_argument("--kinematic", action="store_true", help="plan by kinematics alone, as the paper does: no slide played and no grasp lifted in physics while planning (PlannerConfig.physics_check off; faster, fewer plans confirmed when executed)")
     parser.add_argument("--out", metavar="PLAN.json", help="write the plan here")
     parser.add_argument("--force", action="store_true", help="overwrite --out if it exists")
     add_robot_argument(parser)
@@ -36,7 +37,7 @@ def make_plan(args: argparse.Namespace) -> tuple[Plan, object]:
     obj, robot, pose, scene = scene_from_args(args)
     db = load_database(variant=args.variant, available_hands=robot.sides)
     print(f"pregrasp plan: {obj.name} at x={pose.x:g} y={pose.y:g} yaw={pose.yaw:g}, strategy {args.strategy} ...", file=sys.stderr)
-    planner = Planner(scene, db, PlannerConfig(time_budget_s=args.budget))
+    planner = Planner(scene, db, PlannerConfig(time_budget_s=args.budget, physics_check=not args.kinematic))
     return planner.plan(pose, args.strategy, args.seed), scene
 
 

@@ -23,6 +23,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     parser.add_argument("--closed-loop", action="store_true",
                         help="after each slide, read the object's actual pose and re-plan the rest from there unless it lies where "
                              "the plan put it (paper §6.5)")
+    parser.add_argument("--kinematic", action="store_true",
+                        help="with --closed-loop: re-plan by kinematics alone (as `pregrasp plan --kinematic`)")
     parser.add_argument("--no-disturbance", action="store_true", help="skip the 10 x weight push test")
     parser.add_argument("--force", action="store_true", help="overwrite --video if it exists")
     add_robot_argument(parser)
@@ -50,10 +52,10 @@ def run(args: argparse.Namespace) -> CommandResult:
     notes: tuple[str, ...] = ()
     if args.closed_loop:
         from pregrasp.knowledge.loader import load_database
-        from pregrasp.planner import Planner
+        from pregrasp.planner import Planner, PlannerConfig
         from pregrasp.sim.closed_loop import execute_closed_loop
 
-        result = execute_closed_loop(scene, plan, Planner(scene, load_database()), disturbance=not args.no_disturbance,
+        result = execute_closed_loop(scene, plan, Planner(scene, load_database(), PlannerConfig(physics_check=not args.kinematic)), disturbance=not args.no_disturbance,
                                      observer=film)
         verdict, notes = result.verdict, result.notes
     else:
