@@ -56,6 +56,8 @@ def test_bad_input_is_refused_before_anything_runs(box_plan, tmp_path, capsys):
     missing_folder = tmp_path / "nowhere" / "run.mp4"
     assert main(["simulate", str(path), "--video", str(missing_folder)]) == 2
     assert "does not exist" in capsys.readouterr().err
+    assert main(["simulate", str(path), "--kinematic"]) == 2
+    assert "pass --closed-loop too" in capsys.readouterr().err
     data = json.loads(path.read_text())
     data["phases"][-1]["trajectory"]["positions"][2][0] = float("nan")
     nan = tmp_path / "nan.json"

@@ -9,6 +9,7 @@ import numpy as np
 from pregrasp.commands import CommandResult
 from pregrasp.commands.common import add_robot_argument, robot_from_args
 from pregrasp.commands.render import scene_of
+from pregrasp.errors import PregraspInputError
 from pregrasp.plan import Plan, PlanFileError
 from pregrasp.sim.render import check_output_path, view_of
 from pregrasp.sim.execute import RECORD_DT
@@ -43,6 +44,8 @@ def verdict_text(verdict) -> str:
 
 
 def run(args: argparse.Namespace) -> CommandResult:
+    if args.kinematic and not args.closed_loop:
+        raise PregraspInputError("--kinematic sets how the closed loop re-plans: pass --closed-loop too")
     video = check_output_path(args.video, (".mp4", ".gif"), args.force) if args.video else None
     plan = Plan.load(args.plan)
     if not plan.phases:
