@@ -187,6 +187,39 @@ def test_resolution_bounds_fingertip_motion_between_checks(robot, free):
     assert worst >= 0.2 * checker.max_step, f"the bound is very loose: fingertips move ≤ {worst * 1000:.2f} mm per step"
 
 
+def test_resolution_of_both_arms_and_hands_bounds_every_fingertip_by_its_own_branch(robot, free):
+    """Both arms with their wrists and fingers moving at once: the steps are set by the branch
+    of the kinematic tree that moves most (`lever_paths`: an arm and one of its fingers), not by
+    the sum over both arms and all fingers, and still no fingertip of either hand moves more than
+    the step between two samples; the two arms need no more steps together than the faster one."""
+    query = free[0]
+    sides = ("right", "left")
+    names = [n for side in sides for n in (*robot.ik_joints(side), *robot.finger_joints(side))]
+    checker = SubspaceChecker(query, names)
+    right = SubspaceChecker(query, [n for n in names if n in (*robot.ik_joints("right"), *robot.finger_joints("right"))])
+    left = SubspaceChecker(query, [n for n in names if n not in right.joint_names])
+    lo, hi = checker.limits[:, 0], checker.limits[:, 1]
+    rng = np.random.default_rng(11)
+    worst = 0.0
+    for _ in range(6):
+        a = lo + (hi - lo) * rng.uniform(0.3, 0.7, len(lo))
+        b = a + (hi - lo) * rng.uniform(-0.1, 0.1, len(lo))
+        n = checker.steps(a, b)
+        split = len(right.joint_names)
+        assert n == max(right.steps(a[:split], b[:split]), left.steps(a[split:], b[split:]))
+        assert n < int(np.ceil(float(np.dot(checker.lever, np.abs(b - a))) / checker.max_step))  # tighter than the sum
+        previous = None
+        for k in range(n + 1):
+            query.set_configuration(checker.full(a + k / n * (b - a)))
+            tips = np.array([p for side in sides for p in query.fingertip_positions(side).values()])
+            if previous is not None:
+                worst = max(worst, float(np.linalg.norm(tips - previous, axis=1).max()))
+            previous = tips
+    checker.restore()
+    assert worst <= checker.max_step
+    assert worst >= 0.2 * checker.max_step, f"the bound is very loose: fingertips move ≤ {worst * 1000:.2f} mm per step"
+
+
 def test_coarse_to_fine_order_is_a_permutation_starting_at_the_end():
     for n in (1, 2, 7, 64, 100):
         order = coarse_to_fine(n)

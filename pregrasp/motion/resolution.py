@@ -14,9 +14,15 @@ everywhere. For the Panda + Shadow Hand the shoulder joints have L ≈ 1.1–1.2
 fingertip), the wrist joints ≈ 0.25 m, a finger's base ≈ 0.1 m. (A slide joint moves its
 bodies by exactly |Δx|: L = 1.)
 
-So a segment a → b sampled in n = ⌈Σ L_i|b_i − a_i| / δ⌉ equal steps moves no point of the
-robot more than δ (default 5 mm, finer than a fingertip's 8–10 mm radius) between two checks.
-For one shoulder joint alone that is δ / 1.1 m ≈ 0.0045 rad per step.
+A point moves only with the joints above it: the sum runs over the joints on its body's way
+from the root, so the motion of the whole robot is bounded by the largest such sum over the
+branches of the kinematic tree (the collision geoms' ancestor joints among the planned ones,
+`lever_paths`): d ≤ max_p Σ_{i ∈ p} L_i |Δθ_i|. Two arms moving together are two branches (the
+bound of the faster arm, not of both), and so are the fingers of a hand that closes.
+
+So a segment a → b sampled in n = ⌈max_p Σ_{i ∈ p} L_i|b_i − a_i| / δ⌉ equal steps moves no point
+of the robot more than δ (default 5 mm, finer than a fingertip's 8–10 mm radius) between two
+checks. For one shoulder joint alone that is δ / 1.1 m ≈ 0.0045 rad per step.
 
 OMPL's own motion validator steps a fixed distance in the Euclidean metric of the state space;
 by Cauchy–Schwarz Σ L_i|Δθ_i| ≤ ‖L‖₂ ‖Δθ‖₂, so the equivalent Euclidean step is δ / ‖L‖₂
@@ -49,6 +55,27 @@ def lever_arms(scene: Scene, joint_names: Sequence[str]) -> np.ndarray:
     if missing:
         cache.update(zip(missing, _compute_lever_arms(scene, missing)))
     return np.array([cache[n] for n in joint_names])
+
+
+def lever_paths(scene: Scene, joint_names: Sequence[str]) -> np.ndarray:
+    """(branches, n) 0/1 rows: for each collision geom that one of `joint_names` moves, which of
+    them lie on its body's way from the root (its ancestor joints), each distinct row once. A
+    point of that geom moves by at most the row's Σ L_i |Δθ_i| (the module docstring)."""
+    m = scene.model
+    column = {m.joint(n).id: k for k, n in enumerate(joint_names)}
+    rows = set()
+    for g in _collision_geoms(m):
+        row = np.zeros(len(joint_names))
+        b = int(m.geom_bodyid[g])
+        while b != 0:
+            start = int(m.body_jntadr[b])
+            for j in range(start, start + int(m.body_jntnum[b])) if start >= 0 else ():
+                if j in column:
+                    row[column[j]] = 1.0
+            b = int(m.body_parentid[b])
+        if row.any():
+            rows.add(tuple(row))
+    return np.array(sorted(rows), dtype=float).reshape(-1, len(joint_names))
 
 
 def _compute_lever_arms(scene: Scene, joint_names: Sequence[str]) -> np.ndarray:
@@ -112,10 +139,12 @@ def _joints_between(m: mujoco.MjModel, top: int, body: int, joint: int) -> list[
     return joints
 
 
-def segment_steps(lever: np.ndarray, a: np.ndarray, b: np.ndarray, max_step: float) -> int:
+def segment_steps(lever: np.ndarray, a: np.ndarray, b: np.ndarray, max_step: float, paths: np.ndarray | None = None) -> int:
     """Number of equal steps n ≥ 1 so that no robot point moves more than `max_step` per step:
-    n = ⌈Σ L_i |b_i − a_i| / max_step⌉."""
-    travel = float(np.dot(lever, np.abs(np.asarray(b) - np.asarray(a))))
+    n = ⌈max_p Σ_{i ∈ p} L_i |b_i − a_i| / max_step⌉ over the branches p of `paths`
+    (`lever_paths`; None: one branch of every joint, n = ⌈Σ L_i |b_i − a_i| / max_step⌉)."""
+    moved = lever * np.abs(np.asarray(b) - np.asarray(a))
+    travel = float(np.max(paths @ moved)) if paths is not None and len(paths) else float(np.sum(moved))
     return max(1, int(np.ceil(travel / max_step - 1e-12)))
 
 

@@ -15,7 +15,7 @@ from collections.abc import Collection, Sequence
 
 import numpy as np
 
-from pregrasp.motion.resolution import DEFAULT_MAX_STEP, lever_arms, segment_steps
+from pregrasp.motion.resolution import DEFAULT_MAX_STEP, lever_arms, lever_paths, segment_steps
 from pregrasp.world.kinematics import SceneQuery
 
 
@@ -79,6 +79,7 @@ class SubspaceChecker:
             raise ValueError(f"joint_names: joint '{free}' has no limits; planning needs bounded joints")
         self.limits = model.jnt_range[ids].copy()
         self.lever = lever_arms(scene, self.joint_names)
+        self.paths = lever_paths(scene, self.joint_names)
         self.checks = 0
 
     @property
@@ -134,7 +135,7 @@ class SubspaceChecker:
 
     # -- segments
     def steps(self, a: np.ndarray, b: np.ndarray) -> int:
-        return segment_steps(self.lever, a, b, self.max_step)
+        return segment_steps(self.lever, a, b, self.max_step, self.paths)
 
     def segment_valid(self, a: np.ndarray, b: np.ndarray) -> bool:
         """Whether b and the samples between a and b (every `max_step` of robot motion, coarse
