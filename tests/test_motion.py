@@ -164,6 +164,16 @@ def test_smoothed_paths_are_valid_at_half_the_step_and_shorter(wall):
             assert fine.is_valid(q)
 
 
+def _largest_fingertip_step(query: SceneQuery, checker: SubspaceChecker, a: np.ndarray, b: np.ndarray, sides: tuple[str, ...]) -> float:
+    """The farthest any fingertip of `sides` moves between two of the checker's samples of a → b."""
+    n = checker.steps(a, b)
+    tips = []
+    for k in range(n + 1):
+        query.set_configuration(checker.full(a + k / n * (b - a)))
+        tips.append([p for side in sides for p in query.fingertip_positions(side).values()])
+    return float(np.linalg.norm(np.diff(np.array(tips), axis=0), axis=2).max())
+
+
 def test_resolution_bounds_fingertip_motion_between_checks(robot, free):
     """No fingertip (the points farthest from the shoulder) moves more than the step."""
     query, names, _, _ = free
@@ -174,14 +184,7 @@ def test_resolution_bounds_fingertip_motion_between_checks(robot, free):
     for _ in range(12):
         a = lo + (hi - lo) * rng.uniform(0.1, 0.9, len(lo))
         b = lo + (hi - lo) * rng.uniform(0.1, 0.9, len(lo))
-        n = checker.steps(a, b)
-        previous = None
-        for k in range(n + 1):
-            query.set_configuration(checker.full(a + k / n * (b - a)))
-            tips = np.array(list(query.fingertip_positions("right").values()))
-            if previous is not None:
-                worst = max(worst, float(np.linalg.norm(tips - previous, axis=1).max()))
-            previous = tips
+        worst = max(worst, _largest_fingertip_step(query, checker, a, b, ("right",)))
     checker.restore()
     assert worst <= checker.max_step
     assert worst >= 0.2 * checker.max_step, f"the bound is very loose: fingertips move ≤ {worst * 1000:.2f} mm per step"
@@ -208,13 +211,7 @@ def test_resolution_of_both_arms_and_hands_bounds_every_fingertip_by_its_own_bra
         split = len(right.joint_names)
         assert n == max(right.steps(a[:split], b[:split]), left.steps(a[split:], b[split:]))
         assert n < int(np.ceil(float(np.dot(checker.lever, np.abs(b - a))) / checker.max_step))  # tighter than the sum
-        previous = None
-        for k in range(n + 1):
-            query.set_configuration(checker.full(a + k / n * (b - a)))
-            tips = np.array([p for side in sides for p in query.fingertip_positions(side).values()])
-            if previous is not None:
-                worst = max(worst, float(np.linalg.norm(tips - previous, axis=1).max()))
-            previous = tips
+        worst = max(worst, _largest_fingertip_step(query, checker, a, b, sides))
     checker.restore()
     assert worst <= checker.max_step
     assert worst >= 0.2 * checker.max_step, f"the bound is very loose: fingertips move ≤ {worst * 1000:.2f} mm per step"
