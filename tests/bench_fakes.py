@@ -53,3 +53,11 @@ def faulty_fake_trial(spec: TrialSpec, context: TrialContext) -> dict:
     if spec.pose_index == 3:
         os._exit(3)
     return fake_record(spec)
+
+
+def blas_threads_trial(spec: TrialSpec, context: TrialContext) -> dict:
+    """A fake record with the thread counts of the worker's loaded BLAS libraries."""
+    import numpy  # noqa: F401  (loads the BLAS, if nothing has yet)
+    from threadpoolctl import threadpool_info
+
+    return {**fake_record(spec), "blas_threads": [lib["num_threads"] for lib in threadpool_info() if lib["user_api"] == "blas"]}

@@ -295,6 +295,23 @@ def test_a_killed_run_keeps_every_finished_trial_and_resumes(tmp_path):
     assert sorted(r["pose_index"] for r in lines_of(out)) == list(range(40))
 
 
+def test_local_workers_run_numerics_on_one_thread_even_when_the_main_module_loaded_numpy(tmp_path):
+    """A spawned worker imports the parent's main module first (`pregrasp.cli` loads numpy and
+    its BLAS pool): the worker must still run one BLAS thread, as two workers on two cores
+    otherwise fight over them (the CD's direct search ran 2.2x slower)."""
+    out = tmp_path / "threads.jsonl"
+    script = tmp_path / "main_with_numpy.py"
+    script.write_text(f"import sys; sys.path[:0] = [{str(ROOT)!r}, {str(Path(__file__).parent)!r}]\n"
+                      "import numpy\n"
+                      "import bench_fakes\n"
+                      "from pregrasp.bench.runner import LocalRunner, run_bench\n"
+                      "if __name__ == '__main__':\n"
+                      f"    run_bench(bench_fakes.fake_specs(2), {str(out)!r}, resume=False, runner=LocalRunner(2, bench_fakes.blas_threads_trial))\n")
+    subprocess.run([sys.executable, str(script)], check=True, timeout=120)
+    threads = [r["blas_threads"] for r in lines_of(out)]
+    assert len(threads) == 2 and all(t and set(t) == {1} for t in threads), threads
+
+
 def test_results_file_reading(tmp_path):
     path = tmp_path / "r.jsonl"
     with ResultsWriter(path, fresh=True) as writer:

@@ -93,11 +93,26 @@ class WorkerCore:
         return record
 
 
+def single_threaded_numerics() -> None:
+    """One thread for the BLAS and OpenMP pools of this process, for the rest of its life: a
+    worker shares the cores with the others, and the planner's small products (a 864 x 5 by
+    5 x 144 matrix, `_line_intervals`) lose more to two threads fighting over a busy core than
+    they gain. The environment variables alone do not do it: a spawned worker imports the
+    parent's main module (`pregrasp.cli`, and numpy with it) before its target runs, so the
+    pools exist by then; `threadpoolctl` resizes the loaded ones, the variables cover those
+    loaded later. (Before this, with 2 workers, the CD's failing direct search took 2.2x its
+    single-threaded time, and the trial beside it slowed too.)"""
+    from threadpoolctl import threadpool_limits
+
+    for var in _SINGLE_THREAD:
+        os.environ[var] = "1"
+    threadpool_limits(limits=1)
+
+
 def _worker_main(conn: Connection, trial_fn_name: str, single_thread: bool) -> None:
     """A local worker process: receive specs, send records, until told to stop (None) or EOF."""
     if single_thread:
-        for var in _SINGLE_THREAD:
-            os.environ[var] = "1"
+        single_threaded_numerics()
     core = WorkerCore(trial_fn_name, "local")
     while True:
         try:
@@ -205,9 +220,10 @@ class LocalRunner:
 
 
 class _RayWorker:
-    """A Ray actor around `WorkerCore` (one CPU, its own TrialContext)."""
+    """A Ray actor around `WorkerCore` (one CPU, its own TrialContext, one numerics thread)."""
 
     def __init__(self, trial_fn_name: str):
+        single_threaded_numerics()
         self.core = WorkerCore(trial_fn_name, "ray")
 
     def run(self, spec_dict: dict[str, Any]) -> dict[str, Any]:
