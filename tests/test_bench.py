@@ -276,9 +276,13 @@ def test_the_trial_hook_of_the_command_records_a_raising_trial(tmp_path):
     assert result.payload["counts"]["failed_runs"]["error"] == 1
 
 
+_IMPORT_PATHS = f"import sys; sys.path[:0] = [{str(ROOT)!r}, {str(Path(__file__).parent)!r}]\n"
+"""First line of a script run in its own interpreter: pregrasp and `bench_fakes` importable."""
+
+
 def test_a_killed_run_keeps_every_finished_trial_and_resumes(tmp_path):
     out = tmp_path / "killed.jsonl"
-    script = (f"import sys; sys.path[:0] = [{str(ROOT)!r}, {str(Path(__file__).parent)!r}]\n"
+    script = (_IMPORT_PATHS +
               "import bench_fakes\n"
               "from pregrasp.bench.runner import LocalRunner, run_bench\n"
               f"run_bench(bench_fakes.fake_specs(40), {str(out)!r}, resume=False, runner=LocalRunner(2, bench_fakes.slow_fake_trial))\n")
@@ -301,7 +305,7 @@ def test_local_workers_run_numerics_on_one_thread_even_when_the_main_module_load
     otherwise fight over them (the CD's direct search ran 2.2x slower)."""
     out = tmp_path / "threads.jsonl"
     script = tmp_path / "main_with_numpy.py"
-    script.write_text(f"import sys; sys.path[:0] = [{str(ROOT)!r}, {str(Path(__file__).parent)!r}]\n"
+    script.write_text(_IMPORT_PATHS +
                       "import numpy\n"
                       "import bench_fakes\n"
                       "from pregrasp.bench.runner import LocalRunner, run_bench\n"
