@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pregrasp.grasp.quality import contact_wrenches, epsilon_of_wrenches, ferrari_canny_epsilon, support_below, tangent_basis
+from pregrasp.grasp.quality import contact_wrenches, epsilon_of_wrenches, ferrari_canny_epsilon, support_bound, tangent_basis
 
 
 def _cube_face_contacts(half: float = 0.05) -> tuple[np.ndarray, np.ndarray]:
@@ -23,17 +23,34 @@ def test_cross_polytope():
     assert epsilon_of_wrenches(np.vstack([np.eye(6), -np.eye(6)])) == pytest.approx(1 / np.sqrt(6), abs=1e-9)
 
 
-def test_support_below_finds_a_face_below_the_floor_and_never_one_that_is_not():
+def test_a_floor_keeps_the_exact_value_above_it_and_a_bound_below_it():
     cross = np.vstack([np.eye(6), -np.eye(6)])  # epsilon 1/sqrt(6) = 0.408
-    assert support_below(cross, 0.3) is None
     assert epsilon_of_wrenches(cross, floor=0.3) == pytest.approx(1 / np.sqrt(6), abs=1e-9)
     shifted = cross + np.array([1.5, 0, 0, 0, 0, 0])  # the origin lies outside, 0.5 beyond the face x = 1
-    support = support_below(shifted, 0.01)
-    assert support is not None and support == pytest.approx(-0.5, abs=1e-6)
+    assert epsilon_of_wrenches(shifted) == 0.0 and epsilon_of_wrenches(shifted, floor=0.01) == 0.0
     tight = cross.copy()
     tight[1] *= 0.005  # the +y vertex moves to 0.005 e_y: the faces around it pass within 0.005 of the origin
     assert epsilon_of_wrenches(tight) < 0.01
     assert epsilon_of_wrenches(tight, floor=0.01) < 0.01
+
+
+def test_support_bound_is_an_exact_upper_bound_found_below_the_floor(rng):
+    """Random cube grasps (5-6 contacts, 40-48 wrenches): a support the subsets' facet normals
+    find is never below epsilon, and found only when epsilon is below the floor (for some of those:
+    it is a heuristic; the hull decides the rest)."""
+    points, normals = _cube_face_contacts()
+    found = below = 0
+    for _ in range(60):
+        keep = rng.permutation(6)[: rng.integers(5, 7)]
+        p = points[keep] + rng.normal(scale=0.02, size=(len(keep), 3))
+        n = normals[keep] + rng.normal(scale=0.3, size=(len(keep), 3))
+        w = contact_wrenches(p, n, 0.5, np.zeros(3), 0.05)
+        full, support = epsilon_of_wrenches(w), support_bound(w, 0.05)
+        below += full < 0.05
+        if support is not None:
+            found += 1
+            assert full - 1e-12 <= max(0.0, support) and support < 0.05  # epsilon is 0 when the origin lies outside
+    assert 0 < below < 60 and found > 0
 
 
 def test_a_floor_changes_no_verdict_against_it(rng):
