@@ -138,6 +138,14 @@ class PlannerConfig:
     # attempts toward the box edge band used the rest)
     restart_share: float = 0.5
     slide_corrections: int = 2  # a slide that falls short in physics is aimed past its target by the shortfall this often
+    # m: a hand that went on this far along its slide after its last contact with the object let go of
+    # it, and the object stopped where it was let go: aimed past its target, the slide lets go of it
+    # about there again, so it is not corrected. Table 2, the 79 pre-grasp trials with two or more
+    # slides in physics, before this rule: 73 of 144 corrections followed a slide whose hand went on
+    # 2.4-91 cm without contact; the 35 the arm could make moved the landing a median 5 mm (0-66) and
+    # 5 ended in F, against 64 of 65 corrections after slides held to the end. With it, the same 76
+    # plans were found and the 21 trials it changed planned in 0.75x the time
+    let_go: float = 0.02
     slide_rest_s: float = 2.0  # s a slide played in physics goes on after the retreat at most, the hand still, until the object rests there (`StillObject`); the closed loop waits as long at most before it re-plans
     # the other categories tried after the classified one's templates fail, best fitting first
     # (`Planner._categories`): each gets its share of the count budgets above, the first 2/3
@@ -151,7 +159,7 @@ class PlannerConfig:
         positive = ("time_budget_s", "motion_time_s", "dt", "lift_height", "retreat", "slide_speed", "slide_slow_speed",
                     "lift_speed", "arm_speed", "press_force_safety", "palm_force_safety", "physics_rise")
         at_least_zero = ("slide_slow_start", "slide_slow_end", "squeeze", "palm_press", "press", "move_clearance",
-                         "physics_hold_s", "slide_rest_s", "restart_share", "lift_off")
+                         "physics_hold_s", "slide_rest_s", "restart_share", "lift_off", "let_go")
         counts = ("grasp_candidates", "plan_grasp_candidates", "direct_grasp_types", "motion_checks", "other_targets", "restarts",
                   "adaptation_preshapes", "physics_checks", "search_physics_checks", "physics_slides", "slide_corrections")
 
@@ -188,6 +196,17 @@ physics prediction with `physics_check`, else the slide's end)."""
 
 
 SLIDES_USED_UP = "the plan's budget of slides in physics is used up"
+
+
+@dataclass(frozen=True)
+class SlideOutcome:
+    """A slide played in physics (`Planner._physics_slides`): whether it ended in the region the
+    way the judge reads it (centre inside, still on the table), where the object came to rest,
+    and whether the hand let go of the object before the slide's end (`let_go_before_end`)."""
+
+    ended_in: bool
+    landed: TablePose
+    let_go: bool
 
 LIFT_ABORT_MARGIN_M = 0.01
 """A physics check's lift ends early once the object, slipping no further, would end this far
@@ -502,7 +521,7 @@ class Planner:
             self._grant(self.config.restart_share, keep=True)
             if self.config.physics_check:  # the next slide starts where physics leaves the object
                 try:
-                    _, reached = self._physics_slides(pose, [*performed, (best_partial[2], best_partial[1], reached)], seed)
+                    reached = self._physics_slides(pose, [*performed, (best_partial[2], best_partial[1], reached)], seed).landed
                 except PlanningFailure as failure:
                     failures.append(f"{best_partial[2].name}: the partial slide, but {failure}")
                     break
@@ -629,13 +648,13 @@ class Planner:
                 self.grasp_candidates_used = used
 
     def _physics_slides(self, start_pose: TablePose, slides: Sequence[Performed], seed: int,
-                        region: RegionBounds | None = None, replay: bool = False) -> tuple[bool, TablePose]:
+                        region: RegionBounds | None = None, replay: bool = False) -> SlideOutcome:
         """Execute the plan's slide phases (`_TrajectoryBuilder.slide_phases`) in physics, with
         the object at `start_pose`, as `pregrasp.sim` will (from the end of the first slide's free
-        approach, `_play_slides`): (whether the last slide ended in `region` the way the judge
-        reads it — centre inside, still on the table —, where the object comes to rest within `slide_rest_s`
-        after the hand's retreat). Raises `PlanningFailure` when the object no
-        longer lies upright on the table.
+        approach, `_play_slides`): whether the last slide ended in `region` the way the judge
+        reads it, where the object comes to rest within `slide_rest_s` after the hand's retreat,
+        and whether the hand let go of it before the slide's end (`SlideOutcome`). Raises
+        `PlanningFailure` when the object no longer lies upright on the table.
         The kinematic slide assumes the object moves rigidly with the hand; in physics the pads
         creep under the drag (a 0.45 kg tin pulled by its lid slipped 8 cm in the hand over
         50 cm), the fingers bend back, the arm lags, and making and breaking contact pushes the
@@ -659,7 +678,7 @@ class Planner:
         landed = table_pose_of(record.hold.object_final, self.scene.object.roll_axis)
         if landed is None:
             raise PlanningFailure("in physics the slide tipped the object over")
-        return bool(ended_in), landed
+        return SlideOutcome(bool(ended_in), landed, let_go_before_end(record.phases, self.config.let_go))
 
     def _play_slides(self, start_pose: TablePose, slides: Sequence[Performed], seed: int,
                      replay: bool = False) -> tuple[ExecutionRecord, np.ndarray]:
@@ -700,7 +719,8 @@ class Planner:
         physics, and the grasp found is checked where the object landed (l); an unsuccessful
         search is returned as it is (G_f holds no grasp at g). When the object falls short of F
         or that grasp does not lift it at l, the slide is aimed past its target by the shortfall
-        (`_aimed`), up to `slide_corrections` times; at last the grasp is searched anew at the
+        (`_aimed`), up to `slide_corrections` times, unless the hand let go of the object before
+        the slide's end (`SlideOutcome.let_go`); at last the grasp is searched anew at the
         landing in F nearest to g. Raises `PlanningFailure` when no landing in F gives a grasp, `FellShort` (a partial
         manipulation, §4.2) when none lies in F.
         The slide is played before any grasp is checked in physics: a slide that tips the object
@@ -708,8 +728,9 @@ class Planner:
         and each slide then tipped the stapler over)."""
         goal = slide.target
         landings: list[tuple[float, SlidePlan, TablePose]] = []
-        slide, ended_in, landed = self._played(start_pose, performed, adapted, slide, goal, bounds, seed)
-        if kinematic.success and _landed_in(bounds, ended_in, landed) and self._lifts_after_slides(kinematic.hands, landed):
+        slide, outcome = self._played(start_pose, performed, adapted, slide, goal, bounds, seed)
+        landed = outcome.landed
+        if kinematic.success and _landed_in(bounds, outcome) and self._lifts_after_slides(kinematic.hands, landed):
             return slide, landed, kinematic
         grasp = self._grasp_after(types, slide, goal, started)  # the slide has left the object upright
         if not grasp.success:
@@ -718,16 +739,17 @@ class Planner:
         for k in range(self.config.slide_corrections + 1):
             if nearest is None or bounds.distance(landed.x, landed.y) < nearest[0]:
                 nearest = (bounds.distance(landed.x, landed.y), slide, landed)
-            if _landed_in(bounds, ended_in, landed):
+            if _landed_in(bounds, outcome):
                 if self._lifts_after_slides(grasp.hands, landed):
                     return slide, landed, grasp
                 landings.append((float(np.hypot(landed.x - goal.x, landed.y - goal.y)), slide, landed))
-            if k == self.config.slide_corrections:
+            if k == self.config.slide_corrections or outcome.let_go:
                 break
             aimed = self._aimed(start_pose, performed, adapted, current, slide, goal, landed, bounds, seed)
             if aimed is None:
                 break
-            slide, ended_in, landed = aimed
+            slide, outcome = aimed
+            landed = outcome.landed
         if landings:
             _, slide, landed = min(landings, key=lambda item: item[0])
             found = self._grasp_after(types, slide, landed, started)
@@ -744,14 +766,14 @@ class Planner:
             return self._approach_free(hands, landed) and self._physics_check(hands, landed) is None
 
     def _played(self, start_pose: TablePose, performed: Sequence[Performed], adapted: AdaptedPreshape, slide: SlidePlan,
-                goal: TablePose, bounds: RegionBounds, seed: int) -> tuple[SlidePlan, bool, TablePose]:
+                goal: TablePose, bounds: RegionBounds, seed: int) -> tuple[SlidePlan, SlideOutcome]:
         """`_physics_slides` of the slide at its cruise speed; when that leaves the object outside
         F (or tips it over), the slide played at the slow speed throughout (`SlidePlan.slow`)
-        instead, if that ends in F or nearer to it. (the slide as played, ended in F, landed)."""
+        instead, if that ends in F or nearer to it. (the slide as played, its outcome)."""
         careful = replace(slide, slow=True)
 
-        def play(s: SlidePlan) -> tuple[SlidePlan, bool, TablePose]:
-            return s, *self._physics_slides(start_pose, [*performed, (adapted, s, goal)], seed, bounds, replay=s is careful)
+        def play(s: SlidePlan) -> tuple[SlidePlan, SlideOutcome]:
+            return s, self._physics_slides(start_pose, [*performed, (adapted, s, goal)], seed, bounds, replay=s is careful)
 
         try:
             cruised = play(slide)
@@ -762,14 +784,14 @@ class Planner:
                 return play(careful)
             except PlanningFailure:
                 raise failure from None
-        if slide.slow or _landed_in(bounds, *cruised[1:]):
+        if slide.slow or _landed_in(bounds, cruised[1]):
             return cruised
         try:
             slowed = play(careful)
         except PlanningFailure:
             return cruised
-        nearer = bounds.distance(slowed[2].x, slowed[2].y) < bounds.distance(cruised[2].x, cruised[2].y)
-        return slowed if _landed_in(bounds, *slowed[1:]) or nearer else cruised
+        nearer = bounds.distance(slowed[1].landed.x, slowed[1].landed.y) < bounds.distance(cruised[1].landed.x, cruised[1].landed.y)
+        return slowed if _landed_in(bounds, slowed[1]) or nearer else cruised
 
     def _approach_free(self, hands: Sequence[HandGrasp], object_pose: TablePose) -> bool:
         """Whether the opened hands at their approach poses are collision-free with the object at
@@ -784,7 +806,7 @@ class Planner:
 
     def _aimed(self, start_pose: TablePose, performed: Sequence[Performed], adapted: AdaptedPreshape, current: TablePose,
                slide: SlidePlan, goal: TablePose, landed: TablePose, bounds: RegionBounds,
-               seed: int) -> tuple[SlidePlan, bool, TablePose] | None:
+               seed: int) -> tuple[SlidePlan, SlideOutcome] | None:
         """The slide aimed past its target t by the shortfall, t' = t + (g − l) (a fixed-point
         iteration on the physical landing l of the goal g), or by half of it when the arm cannot
         make that slide or retreat from it; with its outcome in physics (`_physics_slides`).
@@ -797,7 +819,7 @@ class Planner:
                 continue
             again = replace(again, slow=slide.slow)  # at the speed the slide it corrects was played
             try:
-                return (again, *self._physics_slides(start_pose, [*performed, (adapted, again, goal)], seed, bounds))
+                return again, self._physics_slides(start_pose, [*performed, (adapted, again, goal)], seed, bounds)
             except PlanningFailure:
                 continue
         return None
@@ -1479,10 +1501,27 @@ def _servo_gains(scene: Scene, robot) -> dict[str, float]:
     return out
 
 
-def _landed_in(bounds: RegionBounds, ended_in: bool, landed: TablePose) -> bool:
+def _landed_in(bounds: RegionBounds, outcome: SlideOutcome) -> bool:
     """Whether a slide played in physics left the object in F: the judge's reading at the end of
     the slide (`ended_in`) and where it rests after the retreat (`landed`) both inside `bounds`."""
-    return ended_in and bounds.contains(landed.x, landed.y)
+    return outcome.ended_in and bounds.contains(outcome.landed.x, outcome.landed.y)
+
+
+def let_go_before_end(phases: Sequence[PhaseRecord], distance: float) -> bool:
+    """Whether the acting hand let go of the object during the last slide of `phases` (the last
+    run of phases of kind "slide"): its palm travelled more than `distance` along the slide after
+    the last sample with a hand contact on the object (all of it when there was none)."""
+    end = max((k for k, p in enumerate(phases) if p.kind == "slide"), default=None)
+    if end is None:
+        return False
+    start = end
+    while start > 0 and phases[start - 1].kind == "slide":
+        start -= 1
+    slide = phases[start:end + 1]
+    palm = np.concatenate([p.palm_pose[:, :3] for p in slide])
+    touching = np.concatenate([p.hand_contacts for p in slide]) > 0
+    last = int(np.nonzero(touching)[0][-1]) if touching.any() else 0
+    return float(np.linalg.norm(np.diff(palm[last:], axis=0), axis=1).sum()) > distance
 
 
 def slide_step_times(poses: Sequence[TablePose], cruise: float, slow: float, slow_start: float, slow_end: float) -> np.ndarray:

@@ -11,9 +11,11 @@ import pytest
 from pregrasp.cli import main
 from pregrasp.knowledge.loader import load_database
 from pregrasp.plan import Plan, PlanFileError
-from pregrasp.planner import Planner, PlannerConfig
+from pregrasp.planner import Planner, PlannerConfig, SlideOutcome, let_go_before_end
+from pregrasp.sim.execute import PhaseRecord
 from pregrasp.world.objects import load_library_object
 from pregrasp.world.scene import TablePose, scene_for
+from tests import sim_fixtures
 
 CD_MID_TABLE = TablePose(0.75, -0.35, 0.4)
 
@@ -471,7 +473,7 @@ def test_a_slide_that_falls_short_at_cruise_speed_is_played_again_slowly(monkeyp
     def scripted(self, start_pose, slides, seed, region=None, replay=False):
         slide = slides[-1][1]
         played.append((slide.slow, replay))
-        return (True, slide.target) if slide.slow or cruise_lands_in_f else (False, start_pose)
+        return SlideOutcome(True, slide.target, False) if slide.slow or cruise_lands_in_f else SlideOutcome(False, start_pose, False)
 
     monkeypatch.setattr(Planner, "_physics_slides", scripted)
     monkeypatch.setattr(Planner, "_physics_check", lambda self, hands, pose: None)
@@ -487,6 +489,68 @@ def test_a_slide_that_falls_short_at_cruise_speed_is_played_again_slowly(monkeyp
     else:
         assert played == [(False, False), (True, True)] * cruise
         assert duration >= 0.99 * length / planner.config.slide_slow_speed
+
+
+@pytest.mark.parametrize("let_go", [False, True])
+def test_a_slide_that_let_go_of_the_object_is_not_aimed_past_its_target(monkeypatch, let_go):
+    """Scripted physics: a slide to the first goal (and its slow replay) leaves the CD 3 cm short
+    of it; a correction (a target past the goal) and a slide to any other goal land in F. Held to
+    the end, the short slide is corrected; let go of, it is not, and another goal is slid to."""
+    planner = Planner(scene_for(load_library_object("cd")), load_database())
+    goals, played = [], []
+
+    def scripted(self, start_pose, slides, seed, region=None, replay=False):
+        _, slide, goal = slides[-1]
+        if goal not in goals:
+            goals.append(goal)
+        corrected = (slide.target.x, slide.target.y) != (goal.x, goal.y)
+        played.append((goals.index(goal), corrected, replay))
+        if corrected or goals.index(goal) > 0:
+            return SlideOutcome(True, goal, False)
+        return SlideOutcome(False, TablePose(goal.x + 0.03, goal.y, goal.yaw), let_go)  # short, toward where it lay
+
+    monkeypatch.setattr(Planner, "_physics_slides", scripted)
+    monkeypatch.setattr(Planner, "_physics_check", lambda self, hands, pose: None)
+    plan = planner.plan(CD_MID_TABLE, "pregrasp", seed=0)
+    assert plan.success, plan.failure
+    assert played[:2] == [(0, False, False), (0, False, True)]  # the short slide and its slow replay
+    if let_go:
+        assert not any(corrected for _, corrected, _ in played)
+        assert played[-1] == (1, False, False) and plan.final_pose == goals[1]
+    else:
+        assert played[2:] == [(0, True, False)] and plan.final_pose == goals[0]
+
+
+def _slide_record_phase(kind: str, palm_x: np.ndarray, touching: np.ndarray) -> PhaseRecord:
+    n = len(palm_x)
+    palm = np.column_stack([palm_x, np.zeros((n, 2)), np.tile([1.0, 0, 0, 0], (n, 1))])
+    return PhaseRecord(name=kind, kind=kind, side="right", t_start=0.0, t_end=0.01 * (n - 1), wall_s=0.0,
+                       times=0.01 * np.arange(n), object_pose=palm.copy(), palm_pose=palm, pad_contacts=touching,
+                       hand_contacts=touching, normal_force=touching * 2.0)
+
+
+def test_a_hand_lets_go_when_it_goes_on_past_the_distance_after_its_last_contact():
+    x = np.linspace(0.0, 0.30, 31)  # the palm moves 30 cm in 1 cm samples
+    held = np.ones(31, dtype=int)
+    lost = held.copy()
+    lost[10:] = 0  # no contact after 9 cm: the palm goes on 21 cm from its last contact
+    late = held.copy()
+    late[-1:] = 0  # contact lost at the last sample: 1 cm after the last contact
+    release = _slide_record_phase("release", x, np.zeros(31, dtype=int))
+    assert not let_go_before_end([_slide_record_phase("slide", x, held), release], 0.02)
+    assert let_go_before_end([_slide_record_phase("slide", x, lost), release], 0.02)
+    assert let_go_before_end([_slide_record_phase("slide", x, lost)], 0.20)
+    assert not let_go_before_end([_slide_record_phase("slide", x, lost)], 0.22)
+    assert not let_go_before_end([_slide_record_phase("slide", x, late)], 0.02)
+    assert let_go_before_end([_slide_record_phase("slide", x, np.zeros(31, dtype=int))], 0.02)  # never touched it
+    # only the last slide counts (the phases of kind "slide" after the last other kind)
+    assert not let_go_before_end([_slide_record_phase("slide", x, lost), release, _slide_record_phase("slide", x, held)], 0.02)
+    assert let_go_before_end([_slide_record_phase("slide", x, held), _slide_record_phase("slide", x + 0.3, np.zeros(31, dtype=int))], 0.02)
+    assert not let_go_before_end([release], 0.02)
+
+
+def test_a_real_drag_holds_its_card_to_the_end():
+    assert not let_go_before_end(sim_fixtures.slide_record().phases, PlannerConfig().let_go)
 
 
 # The right arm and hand after the ruler's drag to the table edge at Table 2 pose 6 (captured from
