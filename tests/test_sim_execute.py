@@ -395,6 +395,29 @@ def test_an_execution_resumed_from_the_state_cache_is_the_same_bit_for_bit():
     assert cache.hits == 1  # another settle: nothing to resume
 
 
+def test_a_full_state_cache_writes_over_its_oldest_state_and_resumes_the_same():
+    """A cache one state too small for two executions: the second's states are written into the
+    `MjData` of the first's it evicts (`StateCache.put`), and an execution resumed from them
+    still equals a fresh one bit for bit."""
+    from pregrasp.sim.execute import StateCache
+
+    scene = sim_fixtures.stapler_scene()
+    plan = sim_fixtures.air_plan()
+    cache = StateCache(size=len(plan.phases))
+    other = dict(settle_s=0.2, hold_s=0.3, disturbance=None, cache=cache)
+    execute(scene, plan.phases, plan.initial_q, plan.object_pose, **other)  # settle + phases: one state too many
+    held = [state for _, state, _, _ in cache._states.values()]
+    execute(scene, plan.phases[:-1], plan.initial_q, plan.object_pose, hold_s=0.3, disturbance=None, cache=cache)
+    mine = [state for _, state, _, _ in cache._states.values()]
+    assert len(mine) == len(plan.phases) and sum(any(m is h for h in held) for m in mine) >= len(plan.phases) - 1  # reused
+    again = execute(scene, plan.phases, plan.initial_q, plan.object_pose, hold_s=0.3, disturbance=None, cache=cache)
+    assert cache.hits == 1
+    fresh = execute(scene, plan.phases, plan.initial_q, plan.object_pose, hold_s=0.3, disturbance=None)
+    for a, b in zip((fresh.settle, *fresh.phases, fresh.hold), (again.settle, *again.phases, again.hold)):
+        assert np.array_equal(a.object_pose, b.object_pose) and np.array_equal(a.palm_pose, b.palm_pose)
+        assert np.array_equal(a.normal_force, b.normal_force) and np.array_equal(a.hand_contacts, b.hand_contacts)
+
+
 # --------------------------------------------------------------------------------------------
 # Arms that stand still are left out of the physics
 

@@ -52,7 +52,7 @@ def close_fingers(
         lo, hi = chain.free_limit_array.T
 
         def at(t: float) -> np.ndarray:
-            return np.clip(q_open + t * (q_closed - q_open), lo, hi)
+            return np.minimum(np.maximum(q_open + t * (q_closed - q_open), lo), hi)  # np.clip's values, without its dispatch
 
         def place(t: float) -> tuple[float, bool]:
             query.set_qpos(chain.qpos, chain.expand(at(t)))

@@ -646,9 +646,18 @@ class StateCache:
         return hit if hit is not None and hit[0] is model else None
 
     def put(self, key: bytes, model: mujoco.MjModel, runner: _Runner, records: Sequence[PhaseRecord]) -> None:
+        """Keep a copy of the runner's state under `key`; once full, the oldest state's `MjData`
+        is written over (`mj_copyData`, ~0.1 ms) rather than a new one made (~1.3 ms)."""
+        reuse = None
         if len(self._states) >= self.size:
-            self._states.pop(next(iter(self._states)))
-        self._states[key] = (model, copy.copy(runner.data), runner.command.copy(), tuple(records))
+            old_model, old_data, _, _ = self._states.pop(next(iter(self._states)))
+            reuse = old_data if old_model is model else None
+        if reuse is None:
+            state = copy.copy(runner.data)
+        else:
+            state = reuse
+            mujoco.mj_copyData(state, model, runner.data)
+        self._states[key] = (model, state, runner.command.copy(), tuple(records))
 
 
 def _state_keys(initial_q: np.ndarray, object_qpos: np.ndarray, settle_s: float, compiled: Sequence[_Compiled]) -> list[bytes]:
@@ -848,7 +857,8 @@ def execute(
             cache.put(keys[0], model, runner, (settle,))
     else:
         k, (_, data, command, (settle, *done)) = resumed
-        runner.data, runner.command = copy.copy(data), command.copy()
+        mujoco.mj_copyData(runner.data, model, data)  # the runner's own MjData of `model` takes the state
+        runner.command = command.copy()
         records = list(done)
         cache.hits += 1
     while k < len(queue) and stopped_after is None:

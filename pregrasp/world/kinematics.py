@@ -46,10 +46,15 @@ def mat_to_quat(mat: np.ndarray) -> np.ndarray:
     return quat
 
 
+_NO_POINTS = np.full(6, np.nan)
+_NO_POINTS.setflags(write=False)
+"""`SceneQuery.geom_distance`'s nearest points when none lies within its `max_distance` (read-only)."""
+
+
 def rotation_angle(a: np.ndarray, b: np.ndarray) -> float:
     """Angle (rad) of the rotation between two rotation matrices: arccos((tr(AᵀB) − 1) / 2)."""
     cos = (np.trace(a.T @ b) - 1.0) / 2.0
-    return float(np.arccos(np.clip(cos, -1.0, 1.0)))
+    return float(np.arccos(min(1.0, max(-1.0, cos))))  # clipped with Python's min and max: np.clip costs ~3 µs
 
 
 @dataclass(frozen=True)
@@ -419,7 +424,7 @@ class FingerChain:
         q[self.free] = free_values
         for follower, leader, ratio in self.couplings:
             q[follower] = ratio * q[leader]
-        return np.clip(q, self.limits[:, 0], self.limits[:, 1])
+        return np.minimum(np.maximum(q, self.limits[:, 0]), self.limits[:, 1])  # np.clip's values, without its dispatch
 
     @functools.cached_property
     def free_limit_array(self) -> np.ndarray:
@@ -528,7 +533,7 @@ class SceneQuery:
         self._object_geom_array = np.array(self._object_geoms, dtype=int)
         support = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, SUPPORT_GEOM)
         self._object_hull = support if support >= 0 and len(self._object_geoms) > 1 else None  # the parts' convex hull
-        self._hand_geom_sets = {side: self.hand_geoms(side) for side in robot.sides}
+        self._hand_geom_sets = {side: self._whole_hand_geoms(side) for side in robot.sides}
         self._fromto = np.zeros(6)
 
     # -- state
@@ -584,7 +589,7 @@ class SceneQuery:
         several parts, the distance to their convex hull comes first: it is at most every
         part's, so at `max_distance` or beyond it none is nearer (a fingertip closing on a CD's
         16 parts: one query while it is still farther)."""
-        best, best_fromto = max_distance, np.full(6, np.nan)
+        best, best_fromto = max_distance, _NO_POINTS
         if self._object_hull is not None and mujoco.mj_geomDistance(self.model, self.data, geom, self._object_hull,
                                                                    max_distance, None) >= max_distance:
             return float(max_distance), best_fromto[:3], best_fromto[3:]
@@ -633,6 +638,10 @@ class SceneQuery:
         """Geom ids of a hand (all of it, or only the distal pads of `fingers`)."""
         if fingers is not None:
             return frozenset(self._distal[side][f] for f in fingers)
+        return self._hand_geom_sets[side]
+
+    def _whole_hand_geoms(self, side: str) -> frozenset[int]:
+        """Geom ids of the bodies below the palm's parent (`hand_geoms`, made once per side)."""
         palm_root = int(self.model.body_parentid[self._palm[side]])
         ids = set()
         for g, s in self.scene.robot_geom_side.items():

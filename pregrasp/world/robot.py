@@ -163,7 +163,7 @@ class RobotDescription:
     torso: Torso | None
     gravity_compensation: bool
 
-    @property
+    @functools.cached_property
     def sides(self) -> tuple[str, ...]:
         return tuple(m.side for m in self.mounts)
 
@@ -527,7 +527,7 @@ class Robot:
 
     description: RobotDescription
 
-    @property
+    @functools.cached_property
     def sides(self) -> tuple[str, ...]:
         return self.description.sides
 
