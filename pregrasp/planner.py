@@ -790,8 +790,10 @@ class Planner:
             slowed = play(careful)
         except PlanningFailure:
             return cruised
-        nearer = bounds.distance(slowed[1].landed.x, slowed[1].landed.y) < bounds.distance(cruised[1].landed.x, cruised[1].landed.y)
-        return slowed if _landed_in(bounds, slowed[1]) or nearer else cruised
+        def away(outcome: SlideOutcome) -> float:
+            return bounds.distance(outcome.landed.x, outcome.landed.y)
+
+        return slowed if _landed_in(bounds, slowed[1]) or away(slowed[1]) < away(cruised[1]) else cruised
 
     def _approach_free(self, hands: Sequence[HandGrasp], object_pose: TablePose) -> bool:
         """Whether the opened hands at their approach poses are collision-free with the object at

@@ -310,6 +310,7 @@ def test_plan_command_bad_input(capsys):
     ("arm_speed", 1.5, "arm_speed is a fraction"),
     ("restart_share", 1.2, "restart_share is a fraction"),
     ("restart_share", -0.1, "restart_share must be a number >= 0"),
+    ("let_go", -0.02, "let_go must be a number >= 0"),
     ("fallback_shares", (0.5, 0.0), "fallback_shares must be fractions"),
 ])
 def test_planner_config_refuses_values_it_cannot_use_naming_the_field(field, value, message):

@@ -68,8 +68,9 @@ def epsilon_of_wrenches(wrenches: np.ndarray, floor: float = 0.0) -> float:
         forces, torques = _interior_depth(w[:, :3]), _interior_depth(w[:, 3:])
         if forces is None or torques is None:
             return 0.0
-        if min(forces, torques) < floor:
-            return max(0.0, min(forces, torques))
+        depth = min(forces, torques)
+        if depth < floor:
+            return depth
     if floor > 0.0:
         support = support_bound(w, floor)
         if support is not None:

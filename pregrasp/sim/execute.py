@@ -648,16 +648,14 @@ class StateCache:
     def put(self, key: bytes, model: mujoco.MjModel, runner: _Runner, records: Sequence[PhaseRecord]) -> None:
         """Keep a copy of the runner's state under `key`; once full, the oldest state's `MjData`
         is written over (`mj_copyData`, ~0.1 ms) rather than a new one made (~1.3 ms)."""
-        reuse = None
+        state = None
         if len(self._states) >= self.size:
-            old_model, old_data, _, _ = self._states.pop(next(iter(self._states)))
-            reuse = old_data if old_model is model else None
-        if reuse is None:
-            state = copy.copy(runner.data)
-        else:
-            state = reuse
-            mujoco.mj_copyData(state, model, runner.data)
-        self._states[key] = (model, state, runner.command.copy(), tuple(records))
+            old_model, state, _, _ = self._states.pop(next(iter(self._states)))
+            if old_model is model:
+                mujoco.mj_copyData(state, model, runner.data)
+            else:
+                state = None
+        self._states[key] = (model, copy.copy(runner.data) if state is None else state, runner.command.copy(), tuple(records))
 
 
 def _state_keys(initial_q: np.ndarray, object_qpos: np.ndarray, settle_s: float, compiled: Sequence[_Compiled]) -> list[bytes]:

@@ -527,7 +527,7 @@ class Robot:
 
     description: RobotDescription
 
-    @functools.cached_property
+    @property
     def sides(self) -> tuple[str, ...]:
         return self.description.sides
 
