@@ -42,7 +42,7 @@ import itertools
 import math
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import astuple, dataclass, replace
+from dataclasses import astuple, dataclass, field, replace
 
 import mujoco
 import numpy as np
@@ -202,11 +202,15 @@ SLIDES_USED_UP = "the plan's budget of slides in physics is used up"
 class SlideOutcome:
     """A slide played in physics (`Planner._physics_slides`): whether it ended in the region the
     way the judge reads it (centre inside, still on the table), where the object came to rest,
-    and whether the hand let go of the object before the slide's end (`let_go_before_end`)."""
+    whether the hand let go of the object before the slide's end (`let_go_before_end`), and the
+    robot's joint values after the slides (`commanded_state`; None: the plan's start), from
+    which the hands go on to a grasp checked in physics."""
 
     ended_in: bool
     landed: TablePose
     let_go: bool
+    robot: np.ndarray | None = field(default=None, compare=False)
+
 
 LIFT_ABORT_MARGIN_M = 0.01
 """A physics check's lift ends early once the object, slipping no further, would end this far
@@ -264,7 +268,6 @@ class Planner:
         self._physics_verdicts: dict[tuple, str | None] = {}
         self._physics_landings: dict[tuple, tuple[ExecutionRecord, np.ndarray] | str] = {}
         self._physics_states.clear()
-        self._slid: np.ndarray | None = None  # the robot after the slides last played in physics (`_physics_slides`)
         self._check_from: np.ndarray | None = None  # where the hands come from to a grasp being checked (`_physics_check`)
         self.grasps.rejections.clear()
 
@@ -629,17 +632,19 @@ class Planner:
                     return False
         return True
 
-    def _grasp_after(self, types: Sequence, slide: SlidePlan, pose: TablePose, started: float, physics: bool = True) -> GraspResult:
+    def _grasp_after(self, types: Sequence, slide: SlidePlan, pose: TablePose, started: float, physics: bool = True,
+                     robot: np.ndarray | None = None) -> GraspResult:
         """The final grasp search at `pose` after `slide`: the arm is at the object after the
-        slide, so its end pose seeds the grasp IK. `physics=False`: kinematics only, without the
-        physics check (`_physics_check`) of its candidates, and not counted in the candidate
-        budget (the search with physics that follows evaluates the same candidates again)."""
+        slide, so its end pose seeds the grasp IK, and its candidates' physics checks start from
+        `robot` (`SlideOutcome.robot`). `physics=False`: kinematics only, without the physics
+        check (`_physics_check`) of its candidates, and not counted in the candidate budget (the
+        search with physics that follows evaluates the same candidates again)."""
         self.grasps.seeds = {s: (path[-1],) for s, path in slide.arm_paths.items()}
         validate, used = self.grasps.validate, self.grasp_candidates_used
         if not physics:
             self.grasps.validate = None
         try:
-            with self._checks_from(self._slid):
+            with self._checks_from(robot):
                 return self._grasp(types, pose, started)
         finally:
             self.grasps.seeds = {}
@@ -671,14 +676,14 @@ class Planner:
         played = self._physics_landings[key]
         if isinstance(played, str):
             raise PlanningFailure(played)
-        record, self._slid = played
+        record, robot = played
         ended_in = judge(record, Rectangle(region.x_min, region.x_max, region.y_min, region.y_max) if region else None).slide_ok
         # where the object comes to rest after the retreat: a bat released from a drag rolls on
         # (1.2 cm during the arm's next motion), and the grasp must be planned where it stops
         landed = table_pose_of(record.hold.object_final, self.scene.object.roll_axis)
         if landed is None:
             raise PlanningFailure("in physics the slide tipped the object over")
-        return SlideOutcome(bool(ended_in), landed, let_go_before_end(record.phases, self.config.let_go))
+        return SlideOutcome(bool(ended_in), landed, let_go_before_end(record.phases, self.config.let_go), robot)
 
     def _play_slides(self, start_pose: TablePose, slides: Sequence[Performed], seed: int,
                      replay: bool = False) -> tuple[ExecutionRecord, np.ndarray]:
@@ -710,60 +715,59 @@ class Planner:
     def _landed(self, start_pose: TablePose, performed: Sequence[Performed], adapted: AdaptedPreshape, current: TablePose,
                 slide: SlidePlan, types: Sequence, bounds: RegionBounds, seed: int,
                 started: float, kinematic: GraspResult) -> tuple[SlidePlan, TablePose, GraspResult]:
-        """The slide as physics plays it (`_physics_slides`): the slide, where it leaves the object,
-        and a grasp that lifts the object there. Once the slide has been played and left the
-        object upright in F, the grasp found at the slide's goal g by kinematics alone
-        (`kinematic`) is checked in physics where the object landed (l) first: the first
-        candidate of the search below, and the check its grasp would get at l. Else the grasp is
-        searched at g, each candidate checked in
-        physics, and the grasp found is checked where the object landed (l); an unsuccessful
-        search is returned as it is (G_f holds no grasp at g). When the object falls short of F
-        or that grasp does not lift it at l, the slide is aimed past its target by the shortfall
-        (`_aimed`), up to `slide_corrections` times, unless the hand let go of the object before
-        the slide's end (`SlideOutcome.let_go`); at last the grasp is searched anew at the
-        landing in F nearest to g. Raises `PlanningFailure` when no landing in F gives a grasp, `FellShort` (a partial
-        manipulation, §4.2) when none lies in F.
-        The slide is played before any grasp is checked in physics: a slide that tips the object
-        over costs no grasp checks (a stapler's top grasp passed its check at six slides' goals,
-        and each slide then tipped the stapler over)."""
+        """The slide as physics plays it (`_played`): the slide, where it leaves the object (l),
+        and the grasp there. At each landing l in F, the grasp found at the slide's goal g by
+        kinematics alone (`kinematic`) is lifted in physics at l (one check, from where the
+        slides leave the hands). When it does not lift the object there, or l lies outside F, the
+        slide is aimed past its target by the shortfall (`_aimed`), up to `slide_corrections`
+        times, unless the hand let go of the object before the slide's end
+        (`SlideOutcome.let_go`), or the grasp's lift is ruled out by kinematics (`ARMS_CANNOT_LIFT`:
+        the search by kinematics does not plan the lift) or no physics check is left. At last the grasp is searched, each candidate checked in
+        physics, at the landing in F nearest g, and that search is returned as it is. Raises
+        `FellShort` (a partial manipulation, §4.2) with the landing nearest to F when no landing
+        lies in F.
+        No grasp is searched in physics before the slides have left the object upright in F, and
+        it is searched where the object is, not where it was aimed: a slide that tips the object
+        over or falls short costs no grasp checks (a stapler's top grasp passed its check at six
+        slides' goals, and each slide then tipped the stapler over; a ruler's four searches at
+        the goals of slides that fell short used 7 of its 12 checks and 750 of its 1800
+        candidates), and a grasp refused in physics at g may lift the object at l (a ruler whose
+        landing had turned 10° from g: no grasp at g lifted it there, one searched at l did)."""
         goal = slide.target
-        landings: list[tuple[float, SlidePlan, TablePose]] = []
         slide, outcome = self._played(start_pose, performed, adapted, slide, goal, bounds, seed)
-        landed = outcome.landed
-        if kinematic.success and _landed_in(bounds, outcome) and self._lifts_after_slides(kinematic.hands, landed):
-            return slide, landed, kinematic
-        grasp = self._grasp_after(types, slide, goal, started)  # the slide has left the object upright
-        if not grasp.success:
-            return slide, goal, grasp
+        landings: list[tuple[float, SlidePlan, SlideOutcome]] = []  # the landings in F, by distance to g
         nearest: tuple[float, SlidePlan, TablePose] | None = None  # the landing nearest to F
         for k in range(self.config.slide_corrections + 1):
-            if nearest is None or bounds.distance(landed.x, landed.y) < nearest[0]:
-                nearest = (bounds.distance(landed.x, landed.y), slide, landed)
+            landed = outcome.landed
             if _landed_in(bounds, outcome):
-                if self._lifts_after_slides(grasp.hands, landed):
-                    return slide, landed, grasp
-                landings.append((float(np.hypot(landed.x - goal.x, landed.y - goal.y)), slide, landed))
+                why = self._lift_after_slides(kinematic.hands, outcome)
+                if why is None:
+                    return slide, landed, kinematic
+                landings.append((float(np.hypot(landed.x - goal.x, landed.y - goal.y)), slide, outcome))
+                if why in (ARMS_CANNOT_LIFT, CHECKS_USED_UP):  # wherever the object lands: no aim makes it lift
+                    break
+            elif nearest is None or bounds.distance(landed.x, landed.y) < nearest[0]:
+                nearest = (bounds.distance(landed.x, landed.y), slide, landed)
             if k == self.config.slide_corrections or outcome.let_go:
                 break
             aimed = self._aimed(start_pose, performed, adapted, current, slide, goal, landed, bounds, seed)
             if aimed is None:
                 break
             slide, outcome = aimed
-            landed = outcome.landed
         if landings:
-            _, slide, landed = min(landings, key=lambda item: item[0])
-            found = self._grasp_after(types, slide, landed, started)
-            if found.success:
-                return slide, landed, found
-            raise PlanningFailure(f"in physics the slide leaves the object at ({landed.x:.3f}, {landed.y:.3f}), and there {found.reason}")
+            _, slide, outcome = min(landings, key=lambda item: item[0])
+            return slide, outcome.landed, self._grasp_after(types, slide, outcome.landed, started, robot=outcome.robot)
         _, slide, landed = nearest
         raise FellShort(f"in physics the slide leaves the object at ({landed.x:.3f}, {landed.y:.3f}), outside the final region", slide, landed)
 
-    def _lifts_after_slides(self, hands: Sequence[HandGrasp], landed: TablePose) -> bool:
-        """Whether the hands, from where the slides just played leave them (`_checks_from`), reach
-        their approach poses free (`_approach_free`) and lift the object at `landed` in physics."""
-        with self._checks_from(self._slid):
-            return self._approach_free(hands, landed) and self._physics_check(hands, landed) is None
+    def _lift_after_slides(self, hands: Sequence[HandGrasp], outcome: SlideOutcome) -> str | None:
+        """Why the hands, from where the slides just played leave them (`SlideOutcome.robot`),
+        fail to reach their approach poses free (`_approach_free`) or to lift the object where it
+        landed in physics (`_physics_check`); None when they lift it."""
+        with self._checks_from(outcome.robot):
+            if not self._approach_free(hands, outcome.landed):
+                return "no free approach"
+            return self._physics_check(hands, outcome.landed)
 
     def _played(self, start_pose: TablePose, performed: Sequence[Performed], adapted: AdaptedPreshape, slide: SlidePlan,
                 goal: TablePose, bounds: RegionBounds, seed: int) -> tuple[SlidePlan, SlideOutcome]:

@@ -477,7 +477,7 @@ def test_a_slide_that_falls_short_at_cruise_speed_is_played_again_slowly(monkeyp
         return SlideOutcome(True, slide.target, False) if slide.slow or cruise_lands_in_f else SlideOutcome(False, start_pose, False)
 
     monkeypatch.setattr(Planner, "_physics_slides", scripted)
-    monkeypatch.setattr(Planner, "_physics_check", lambda self, hands, pose: None)
+    monkeypatch.setattr(Planner, "_physics_lift", lambda self, builder, initial, hands, pose: None)  # lifts, once kinematics let it
     plan = planner.plan(CD_MID_TABLE, "pregrasp", seed=0)
     assert plan.success, plan.failure
     length = float(np.hypot(plan.final_pose.x - CD_MID_TABLE.x, plan.final_pose.y - CD_MID_TABLE.y))
@@ -511,7 +511,7 @@ def test_a_slide_that_let_go_of_the_object_is_not_aimed_past_its_target(monkeypa
         return SlideOutcome(False, TablePose(goal.x + 0.03, goal.y, goal.yaw), let_go)  # short, toward where it lay
 
     monkeypatch.setattr(Planner, "_physics_slides", scripted)
-    monkeypatch.setattr(Planner, "_physics_check", lambda self, hands, pose: None)
+    monkeypatch.setattr(Planner, "_physics_lift", lambda self, builder, initial, hands, pose: None)
     plan = planner.plan(CD_MID_TABLE, "pregrasp", seed=0)
     assert plan.success, plan.failure
     assert played[:2] == [(0, False, False), (0, False, True)]  # the short slide and its slow replay
@@ -520,6 +520,59 @@ def test_a_slide_that_let_go_of_the_object_is_not_aimed_past_its_target(monkeypa
         assert played[-1] == (1, False, False) and plan.final_pose == goals[1]
     else:
         assert played[2:] == [(0, True, False)] and plan.final_pose == goals[0]
+
+
+def test_a_slide_that_falls_short_spends_no_grasp_check(monkeypatch):
+    """Scripted physics: every slide leaves the CD where it lay, let go of (so none is aimed past
+    its target). No grasp is searched or checked in physics at any slide's goal: each
+    falls short, so no grasp after it would be used."""
+    planner = Planner(scene_for(load_library_object("cd")), load_database(),
+                      PlannerConfig(fallback_shares=(), physics_slides=3, restarts=0))
+    searched_with_physics = []
+    grasp = Planner._grasp
+
+    def recorded(self, grasp_types, pose, started, share=True):
+        if self.grasps.validate is not None:
+            searched_with_physics.append(pose)
+        return grasp(self, grasp_types, pose, started, share)
+
+    def short(self, start_pose, slides, seed, region=None, replay=False):
+        self.physics_slides_used += not replay
+        return SlideOutcome(False, start_pose, True)
+
+    monkeypatch.setattr(Planner, "_grasp", recorded)
+    monkeypatch.setattr(Planner, "_physics_slides", short)
+    plan = planner.plan(CD_MID_TABLE, "pregrasp", seed=0)
+    assert not plan.success
+    assert "outside the final region" in plan.failure
+    assert searched_with_physics == [CD_MID_TABLE]  # only where it lies, after the slides (`_grasped_in_place`)
+    assert plan.stats.get("physics_checks", 0) == 0
+
+
+def test_a_landing_in_the_region_is_grasped_where_it_lies_when_the_goals_grasp_does_not_lift_there(monkeypatch):
+    """Scripted physics: the slide leaves the CD 5 mm and 3 degrees off its goal, still in the
+    band, let go of (no correction); the grasp found at the goal fails its lift there (the first
+    lift in physics is refused), and the grasp is searched, with physics checks, where the CD
+    lies: the plan's final pose is the landing, and every check was made there."""
+    planner = Planner(scene_for(load_library_object("cd")), load_database())
+    landings, checked = [], []
+
+    def off_goal(self, start_pose, slides, seed, region=None, replay=False):
+        goal = slides[-1][2]
+        landing = TablePose(goal.x, goal.y + 0.005, goal.yaw + np.radians(3.0))
+        landings.append(landing)
+        return SlideOutcome(True, landing, True)
+
+    def first_refused(self, builder, initial, hands, object_pose):
+        checked.append(object_pose)
+        return "not lifted in physics" if len(checked) == 1 else None
+
+    monkeypatch.setattr(Planner, "_physics_slides", off_goal)
+    monkeypatch.setattr(Planner, "_physics_lift", first_refused)
+    plan = planner.plan(CD_MID_TABLE, "pregrasp", seed=0)
+    assert plan.success, plan.failure
+    assert landings == [plan.final_pose]
+    assert len(checked) == 2 and set(checked) == {plan.final_pose}
 
 
 def _slide_record_phase(kind: str, palm_x: np.ndarray, touching: np.ndarray) -> PhaseRecord:
