@@ -718,11 +718,12 @@ class Planner:
         """The slide as physics plays it (`_played`): the slide, where it leaves the object (l),
         and the grasp there. At each landing l in F, the grasp found at the slide's goal g by
         kinematics alone (`kinematic`) is lifted in physics at l (one check, from where the
-        slides leave the hands). When it does not lift the object there, or l lies outside F, the
-        slide is aimed past its target by the shortfall (`_aimed`), up to `slide_corrections`
-        times, unless the hand let go of the object before the slide's end
-        (`SlideOutcome.let_go`), or the grasp's lift is ruled out by kinematics (`ARMS_CANNOT_LIFT`:
-        the search by kinematics does not plan the lift) or no physics check is left. At last the grasp is searched, each candidate checked in
+        slides leave the hands). When l lies outside F, or the grasp does not lift the object
+        at l but does at g (checked once), the slide is aimed past its target by the shortfall
+        (`_aimed`), up to `slide_corrections` times, unless the hand let go of the object before
+        the slide's end (`SlideOutcome.let_go`); kinematics ruling out the grasp's lift
+        (`ARMS_CANNOT_LIFT`: the search by kinematics alone does not plan the lift) or no check
+        left also end the corrections. At last the grasp is searched, each candidate checked in
         physics, at the landing in F nearest g, and that search is returned as it is. Raises
         `FellShort` (a partial manipulation, §4.2) with the landing nearest to F when no landing
         lies in F.
@@ -737,6 +738,7 @@ class Planner:
         slide, outcome = self._played(start_pose, performed, adapted, slide, goal, bounds, seed)
         landings: list[tuple[float, SlidePlan, SlideOutcome]] = []  # the landings in F, by distance to g
         nearest: tuple[float, SlidePlan, TablePose] | None = None  # the landing nearest to F
+        lifts_at_goal: bool | None = None  # whether the grasp lifts the object at g (checked once, when it would be corrected for)
         for k in range(self.config.slide_corrections + 1):
             landed = outcome.landed
             if _landed_in(bounds, outcome):
@@ -745,6 +747,11 @@ class Planner:
                     return slide, landed, kinematic
                 landings.append((float(np.hypot(landed.x - goal.x, landed.y - goal.y)), slide, outcome))
                 if why in (ARMS_CANNOT_LIFT, CHECKS_USED_UP):  # wherever the object lands: no aim makes it lift
+                    break
+                if k < self.config.slide_corrections and not outcome.let_go and lifts_at_goal is None:
+                    with self._checks_from(outcome.robot):  # an aim nearer g helps a grasp that lifts the object at g
+                        lifts_at_goal = self._physics_check(kinematic.hands, goal) is None
+                if not lifts_at_goal:
                     break
             elif nearest is None or bounds.distance(landed.x, landed.y) < nearest[0]:
                 nearest = (bounds.distance(landed.x, landed.y), slide, landed)

@@ -569,10 +569,47 @@ def test_a_landing_in_the_region_is_grasped_where_it_lies_when_the_goals_grasp_d
 
     monkeypatch.setattr(Planner, "_physics_slides", off_goal)
     monkeypatch.setattr(Planner, "_physics_lift", first_refused)
-    plan = planner.plan(CD_MID_TABLE, "pregrasp", seed=0)
+    plan = planner.plan(CD_MID_TABLE, "pregrasp", seed=1)  # its goal's grasp can lift (seed 0's: not by IK)
     assert plan.success, plan.failure
     assert landings == [plan.final_pose]
     assert len(checked) == 2 and set(checked) == {plan.final_pose}
+
+
+@pytest.mark.parametrize("lifts_at_goal", [False, True])
+def test_a_landing_in_the_region_is_aimed_nearer_the_goal_only_for_a_grasp_that_lifts_there(monkeypatch, lifts_at_goal):
+    """Scripted physics: the slide, held to its end, leaves the CD 5 mm and 3 degrees off its
+    goal, in the band; a slide aimed past it lands on the goal. The grasp found at the goal
+    fails its lift at the landing. Checked at the goal once: when it lifts the CD there, the
+    slide is aimed past its target and the grasp lifts the CD at the goal; when not, no slide is
+    aimed past, and the grasp is searched where the CD landed."""
+    planner = Planner(scene_for(load_library_object("cd")), load_database())
+    checked, aimed = [], []
+
+    def scripted(self, start_pose, slides, seed, region=None, replay=False):
+        _, slide, goal = slides[-1]
+        if (slide.target.x, slide.target.y) != (goal.x, goal.y):
+            aimed.append(goal)
+            return SlideOutcome(True, goal, False)
+        return SlideOutcome(True, TablePose(goal.x, goal.y + 0.005, goal.yaw + np.radians(3.0)), False)
+
+    def lift(self, builder, initial, hands, object_pose):
+        checked.append(object_pose)
+        if len(checked) == 1:
+            return "not lifted in physics"  # the goal's grasp, at the landing
+        if len(checked) == 2:
+            return None if lifts_at_goal else "not lifted in physics"  # the same grasp at the goal
+        return None
+
+    monkeypatch.setattr(Planner, "_physics_slides", scripted)
+    monkeypatch.setattr(Planner, "_physics_lift", lift)
+    plan = planner.plan(CD_MID_TABLE, "pregrasp", seed=1)  # its goal's grasp can lift (seed 0's: not by IK)
+    assert plan.success, plan.failure
+    landing, goal = checked[0], checked[1]
+    assert (goal.x, goal.y) == pytest.approx((landing.x, landing.y - 0.005))
+    if lifts_at_goal:
+        assert aimed == [goal] and plan.final_pose == goal and len(checked) == 2  # the check at the goal holds for the landing there
+    else:
+        assert aimed == [] and plan.final_pose == landing and checked[2:] == [landing]
 
 
 def _slide_record_phase(kind: str, palm_x: np.ndarray, touching: np.ndarray) -> PhaseRecord:
