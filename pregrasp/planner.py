@@ -738,7 +738,7 @@ class Planner:
         slide, outcome = self._played(start_pose, performed, adapted, slide, goal, bounds, seed)
         landings: list[tuple[float, SlidePlan, SlideOutcome]] = []  # the landings in F, by distance to g
         nearest: tuple[float, SlidePlan, TablePose] | None = None  # the landing nearest to F
-        lifts_at_goal: bool | None = None  # whether the grasp lifts the object at g (checked once, when it would be corrected for)
+        lifts_at_goal: bool | None = None  # whether the grasp lifts the object at g: checked once, before the first aim
         for k in range(self.config.slide_corrections + 1):
             landed = outcome.landed
             if _landed_in(bounds, outcome):
@@ -746,10 +746,10 @@ class Planner:
                 if why is None:
                     return slide, landed, kinematic
                 landings.append((float(np.hypot(landed.x - goal.x, landed.y - goal.y)), slide, outcome))
-                if why in (ARMS_CANNOT_LIFT, CHECKS_USED_UP):  # wherever the object lands: no aim makes it lift
-                    break
-                if k < self.config.slide_corrections and not outcome.let_go and lifts_at_goal is None:
-                    with self._checks_from(outcome.robot):  # an aim nearer g helps a grasp that lifts the object at g
+                if why in (ARMS_CANNOT_LIFT, CHECKS_USED_UP) or k == self.config.slide_corrections or outcome.let_go:
+                    break  # no aim makes it lift wherever the object lands, or no aim follows
+                if lifts_at_goal is None:  # an aim nearer g helps only a grasp that lifts the object at g
+                    with self._checks_from(outcome.robot):
                         lifts_at_goal = self._physics_check(kinematic.hands, goal) is None
                 if not lifts_at_goal:
                     break
