@@ -52,8 +52,8 @@ from pregrasp.adapt.preshapes import HAND_FRICTION, AdaptedPreshape, PreshapeAda
 from pregrasp.adapt.rating import ManipulationWeights, manipulation_score
 from pregrasp.classify.classifier import Classification, category_evidence, classify
 from pregrasp.grasp.contacts import GRAVITY
-from pregrasp.grasp.search import (ARMS_CANNOT_LIFT, CHECKS_USED_UP, GraspResult, GraspSearch, GraspSearchConfig, HandGrasp,
-                                   PreferredGrasp, template_from_grasp_type)
+from pregrasp.grasp.search import (ARMS_CANNOT_LIFT, CHECKS_USED_UP, NO_FREE_APPROACH, GraspResult, GraspSearch, GraspSearchConfig,
+                                   HandGrasp, PreferredGrasp, template_from_grasp_type)
 from pregrasp.knowledge.regions import RegionBounds, resolve_region
 from pregrasp.knowledge.schema import ObjectCategory, TemplateDatabase
 from pregrasp.manipulate.slide import SlideConfig, SlidePlan, SlidePlanner
@@ -741,13 +741,14 @@ class Planner:
         lifts_at_goal: bool | None = None  # whether the grasp lifts the object at g: checked once, before the first aim
         for k in range(self.config.slide_corrections + 1):
             landed = outcome.landed
+            last = k == self.config.slide_corrections or outcome.let_go  # no aim past the target follows this landing
             if _landed_in(bounds, outcome):
                 why = self._lift_after_slides(kinematic.hands, outcome)
                 if why is None:
                     return slide, landed, kinematic
                 landings.append((float(np.hypot(landed.x - goal.x, landed.y - goal.y)), slide, outcome))
-                if why in (ARMS_CANNOT_LIFT, CHECKS_USED_UP) or k == self.config.slide_corrections or outcome.let_go:
-                    break  # no aim makes it lift wherever the object lands, or no aim follows
+                if last or why in (ARMS_CANNOT_LIFT, CHECKS_USED_UP):  # the latter: no aim makes it lift wherever the object lands
+                    break
                 if lifts_at_goal is None:  # an aim nearer g helps only a grasp that lifts the object at g
                     with self._checks_from(outcome.robot):
                         lifts_at_goal = self._physics_check(kinematic.hands, goal) is None
@@ -755,7 +756,7 @@ class Planner:
                     break
             elif nearest is None or bounds.distance(landed.x, landed.y) < nearest[0]:
                 nearest = (bounds.distance(landed.x, landed.y), slide, landed)
-            if k == self.config.slide_corrections or outcome.let_go:
+            if last:
                 break
             aimed = self._aimed(start_pose, performed, adapted, current, slide, goal, landed, bounds, seed)
             if aimed is None:
@@ -773,7 +774,7 @@ class Planner:
         landed in physics (`_physics_check`); None when they lift it."""
         with self._checks_from(outcome.robot):
             if not self._approach_free(hands, outcome.landed):
-                return "no free approach"
+                return NO_FREE_APPROACH
             return self._physics_check(hands, outcome.landed)
 
     def _played(self, start_pose: TablePose, performed: Sequence[Performed], adapted: AdaptedPreshape, slide: SlidePlan,
@@ -801,6 +802,7 @@ class Planner:
             slowed = play(careful)
         except PlanningFailure:
             return cruised
+
         def away(outcome: SlideOutcome) -> float:
             return bounds.distance(outcome.landed.x, outcome.landed.y)
 

@@ -208,6 +208,7 @@ def palm_squeeze(template: GraspTemplate) -> bool:
 
 ARMS_CANNOT_LIFT = "cannot lift (IK)"  # a validation's verdict on the arm poses by kinematics alone (`GraspSearch._evaluate`)
 CHECKS_USED_UP = "physics check budget used up"  # a validation that can check no more grasps: the search ends (`GraspSearch.search`)
+NO_FREE_APPROACH = "no free approach"  # the opened hands at their approach poses collide
 KEPT_FAILURE_PREFIXES = 64  # searches whose kinematic failures a search keeps (`GraspSearch._FailedPrefix`)
 KEPT_CANDIDATE_LISTS = 64  # candidate lists a search keeps (`GraspSearch._kept_candidates`): the poses of a plan and the next
 PROUD_SQUEEZE_RANK = 100.0  # added to the rank of a squeezing palm whose wrist or thenar touches first (`_squeeze_palms`): after all others
@@ -810,7 +811,7 @@ class GraspSearch:
             self._reject("no collision-free arm pose")
             return None
         if self._obstacles.penetration(shell.world_points(approach), shell.radii) > 1e-3:
-            self._reject("no free approach")
+            self._reject(NO_FREE_APPROACH)
             return None
         ik = self._ik[side]
         self._set_hand(side, opened)
@@ -841,7 +842,7 @@ class GraspSearch:
 
         back = ik.solve(approach, seed=grasp.q, accept=free_at_approach)
         if not back.success:
-            self._reject("no free approach")
+            self._reject(NO_FREE_APPROACH)
             return None
         self.query.set_arm(side, grasp.q)
         return grasp.q, back.q, approach
