@@ -422,6 +422,23 @@ def test_grasp_type_open_configuration_is_validated_and_used(data):
     assert not template_from_grasp_type(db.grasp_types["top_grasp"]).open_configurations  # default: c scaled open
 
 
+def test_grasp_type_holds_with_is_validated_and_used(data):
+    from pregrasp.grasp.search import template_from_grasp_type
+
+    pinch = data["grasp_types"]["edge_pinch"]
+    pinch["holds_with"] = ["th", "ff"]
+    assert has(problems_of(data), "grasp_types.edge_pinch.holds_with[0]", "must be a non-empty list of strings")
+    pinch["holds_with"] = [["thumb"], ["ff"]]
+    assert has(problems_of(data), "grasp_types.edge_pinch.holds_with[0][0]", "'thumb' is not one of ff, mf, rf, lf, th, palm")
+    pinch["holds_with"] = []
+    assert has(problems_of(data), "grasp_types.edge_pinch.holds_with", "must be a non-empty list of lists")
+    pinch["holds_with"] = [["th"], ["ff", "mf"]]
+    db = parse_database(data, source="templates.toml")
+    assert template_from_grasp_type(db.grasp_types["edge_pinch"]).holds_with == (("th",), ("ff", "mf"))
+    assert "holds_with" not in data["grasp_types"]["top_grasp"]
+    assert template_from_grasp_type(db.grasp_types["top_grasp"]).holds_with == ()  # checks no digits
+
+
 def test_grasp_type_palm_hold_is_validated_and_used(data):
     from pregrasp.grasp.search import template_from_grasp_type
 

@@ -602,7 +602,7 @@ def test_a_landing_in_the_region_is_aimed_nearer_the_goal_only_for_a_grasp_that_
 
     monkeypatch.setattr(Planner, "_physics_slides", scripted)
     monkeypatch.setattr(Planner, "_physics_lift", lift)
-    plan = planner.plan(CD_MID_TABLE, "pregrasp", seed=1)  # its goal's grasp can lift (seed 0's: not by IK)
+    plan = planner.plan(CD_MID_TABLE, "pregrasp", seed=2)  # its goal's grasp can lift at the landing (seeds 0, 1: not by IK)
     assert plan.success, plan.failure
     landing, goal = checked[0], checked[1]
     assert (goal.x, goal.y) == pytest.approx((landing.x, landing.y - 0.005))

@@ -21,7 +21,8 @@ object, when it can: from a side, the side must be at least as tall as the palm 
 2. the fingers start from the template's open configuration (default: a copy of c_g with the
    flexion scaled by `open_fraction`) and close
    along the template's direction until they touch (`pregrasp.grasp.closing`);
-3. the grasp is stable when the Ferrari–Canny epsilon of the contacts (real finger and object
+3. the grasp holds the object with the template's digits (`holds_with`: e.g. a pinch's thumb
+   touches it), and it is stable when the Ferrari–Canny epsilon of the contacts (real finger and object
    geometry, `pregrasp.grasp.contacts`) exceeds `min_epsilon` and the contact forces can carry
    the object's weight, with nothing but the hand's contacts touching the object.
 
@@ -73,6 +74,8 @@ class GraspTemplate:
     # a power grasp: the palm rests on the object, whose middle lies under the palm at (x, z) of
     # the palm frame (m); None: the object is held between the thumb's and fingers' pads
     palm_hold: tuple[float, float] | None = None
+    # the digits it holds with: on every hand, for each group one of its parts touches (`held_with`)
+    holds_with: tuple[tuple[str, ...], ...] = ()
 
 
 @dataclass(frozen=True)
@@ -209,9 +212,22 @@ def palm_squeeze(template: GraspTemplate) -> bool:
 ARMS_CANNOT_LIFT = "cannot lift (IK)"  # a validation's verdict on the arm poses by kinematics alone (`GraspSearch._evaluate`)
 CHECKS_USED_UP = "physics check budget used up"  # a validation that can check no more grasps: the search ends (`GraspSearch.search`)
 NO_FREE_APPROACH = "no free approach"  # the opened hands at their approach poses collide
+NOT_HELD_WITH = "a digit it holds with is not in contact"  # `held_with` fails
 KEPT_FAILURE_PREFIXES = 64  # searches whose kinematic failures a search keeps (`GraspSearch._FailedPrefix`)
 KEPT_CANDIDATE_LISTS = 64  # candidate lists a search keeps (`GraspSearch._kept_candidates`): the poses of a plan and the next
 PROUD_SQUEEZE_RANK = 100.0  # added to the rank of a squeezing palm whose wrist or thenar touches first (`_squeeze_palms`): after all others
+
+
+def held_with(template: GraspTemplate, contacts: Sequence[GraspContact]) -> bool:
+    """Whether the contacts hold the object with the template's digits: on every hand, for each
+    group of `template.holds_with` one of the group's parts touches. A fingertip pressing a thin
+    object's narrow side can give force closure on paper and push the object away in physics;
+    a pinch must have its thumb on a face."""
+    for side in template.hands:
+        parts = {c.part for c in contacts if c.side == side}
+        if not all(parts.intersection(group) for group in template.holds_with):
+            return False
+    return True
 
 
 def _distinct(poses: Sequence[Pose]) -> list[Pose]:
@@ -921,6 +937,9 @@ class GraspSearch:
         if len(contacts) < 2:
             self._reject("fewer than 2 contacts")
             return None
+        if not held_with(template, contacts):
+            self._reject(NOT_HELD_WITH)
+            return None
         eps = grasp_epsilon(self.query, contacts, template.hand_friction, floor=self.config.min_epsilon)
         if eps < self.config.min_epsilon:
             self._reject("no force closure")
@@ -1094,4 +1113,5 @@ def template_from_grasp_type(grasp_type: GraspType, hand_friction: float = HAND_
         hand_friction=hand_friction,
         open_configurations={hand: dict(values) for hand, values in grasp_type.open_configurations.items()},
         palm_hold=grasp_type.palm_hold,
+        holds_with=grasp_type.holds_with,
     )

@@ -389,7 +389,7 @@ class _Reader:
         table = self.walk.entries(data, "grasp_types")
         for name, raw in (table or {}).items():
             path = f"grasp_types.{name}"
-            t = self.walk.table(raw, path, ("description", "hands", "approach", "regions", "aperture", "source", "configuration"), ("open", "palm_hold"))
+            t = self.walk.table(raw, path, ("description", "hands", "approach", "regions", "aperture", "source", "configuration"), ("open", "palm_hold", "holds_with"))
             if t is None:
                 continue
             desc = self.walk.string(t.get("description"), f"{path}.description") if "description" in t else None
@@ -420,12 +420,22 @@ class _Reader:
                 aperture = None
             # a power grasp: where the held object's middle lies under the palm (palm frame x, z; m)
             palm_hold = self.walk.numbers(t["palm_hold"], f"{path}.palm_hold", 2, "m") if "palm_hold" in t else ()
-            if None in (desc, source, hands, configs, opened, approach, valid, aperture, palm_hold):
+            holds_with = self.holds_with(t["holds_with"], f"{path}.holds_with") if "holds_with" in t else ()
+            if None in (desc, source, hands, configs, opened, approach, valid, aperture, palm_hold, holds_with):
                 continue
             out[name] = GraspType(name=name, description=desc, hands=hands, configurations=MappingProxyType(configs),
                                   approach=approach, regions=valid, aperture=aperture, source=source,
-                                  open_configurations=MappingProxyType(opened), palm_hold=palm_hold or None)
+                                  open_configurations=MappingProxyType(opened), palm_hold=palm_hold or None,
+                                  holds_with=holds_with)
         return out
+
+    def holds_with(self, raw: Any, path: str) -> tuple[tuple[str, ...], ...] | None:
+        """A grasp type's `holds_with`: a non-empty list of non-empty lists of CONTACT_PARTS."""
+        if not isinstance(raw, list) or not raw:
+            self.walk.fault(path, f"must be a non-empty list of lists of hand parts ({', '.join(CONTACT_PARTS)}), got {_kind(raw)}")
+            return None
+        groups = [self.walk.strings(g, f"{path}[{k}]", choices=CONTACT_PARTS) for k, g in enumerate(raw)]
+        return None if any(g is None for g in groups) else tuple(groups)  # type: ignore[arg-type]
 
     def hand_configurations(self, raw: Any, path: str, hands: str) -> dict[str, Mapping[str, float]] | None:
         """A per-hand table of hand configurations (`<path>.<hand>`), one for every hand of `hands`."""

@@ -182,6 +182,9 @@ class GraspType:
     # a power grasp (palm opposition): the palm rests on the object, whose middle lies under the
     # palm at (x, z) of the palm frame (m); None: held between the digits' pads
     palm_hold: tuple[float, float] | None = None
+    # the digits the grasp holds with: on every hand, for each group one of its parts
+    # (CONTACT_PARTS) touches the object, e.g. a pinch's (("th",), ("ff", "mf")); () checks none
+    holds_with: tuple[tuple[str, ...], ...] = ()
 
     @property
     def hand_names(self) -> tuple[str, ...]:

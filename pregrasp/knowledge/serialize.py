@@ -43,6 +43,8 @@ def _grasp(g: GraspType) -> dict[str, Any]:
         out["open"] = {h: dict(c) for h, c in g.open_configurations.items()}
     if g.palm_hold is not None:
         out["palm_hold"] = list(g.palm_hold)
+    if g.holds_with:
+        out["holds_with"] = [list(group) for group in g.holds_with]
     return out
 
 
